@@ -1,0 +1,3 @@
+from granbench.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,150 @@
+"""The engine interface: render -> run -> parse.
+
+An engine is one module here (granbench/engines/<name>.py) with a subclass of `Engine`, one
+descriptor file engines/<name>.toml (package, binary, version, launch lines) and its templates
+under templates/<name>/. Adding an engine touches nothing else: the registry in
+granbench/engines/__init__.py finds it by name.
+
+A case (verification case or scene) gives the engine three things: its name (the template stem:
+templates/<engine>/<case>.<ext>.j2), a validated parameter dataclass, and a context dict of
+derived SI quantities the template needs. The engine writes the deck, launches it, classifies the
+run and parses what the deck wrote into pandas tables with SI columns.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import tomllib
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from granbench.render import write_deck
+from granbench.resources import descriptors_dir
+from granbench.runner import ProcessOutcome, RunStatus, classify, execute, tail
+
+
+@dataclass(frozen=True)
+class Descriptor:
+    """What an external engine is: read from engines/<name>.toml."""
+
+    name: str
+    summary: str
+    apt_package: str
+    binary: str
+    install: str
+    serial: tuple[str, ...]
+    parallel: tuple[str, ...]
+    deck_name: str
+    template_ext: str
+    extra: dict[str, Any]
+
+    @classmethod
+    def load(cls, name: str) -> Descriptor:
+        data = tomllib.loads((descriptors_dir() / f"{name}.toml").read_text())
+        known = {"name", "summary", "apt_package", "binary", "install", "serial", "parallel",
+                 "deck_name", "template_ext"}
+        return cls(
+            name=data["name"], summary=data.get("summary", ""),
+            apt_package=data.get("apt_package", ""), binary=data.get("binary", ""),
+            install=data.get("install", ""), serial=tuple(data.get("serial", ())),
+            parallel=tuple(data.get("parallel", ())), deck_name=data["deck_name"],
+            template_ext=data["template_ext"],
+            extra={k: v for k, v in data.items() if k not in known},
+        )
+
+
+@dataclass
+class Found:
+    """Where an engine was found and what version it reports."""
+
+    path: str
+    version: str
+
+
+class Engine(ABC):
+    """Base adapter. Subclasses set `name` and implement `version_of`, `parse` and, when the
+    engine's error texts allow, `deck_error_patterns`."""
+
+    name: str = ""
+    deck_error_patterns: tuple[str, ...] = ()
+
+    @cached_property
+    def descriptor(self) -> Descriptor:
+        return Descriptor.load(self.name)
+
+    # --- finding -------------------------------------------------------------------------
+    def locate(self) -> str | None:
+        """Absolute path of the engine's executable, or None."""
+        return shutil.which(self.descriptor.binary)
+
+    @abstractmethod
+    def version_of(self, path: str) -> str:
+        """The engine version string, read from the installed engine."""
+
+    def find(self) -> Found | None:
+        path = self.locate()
+        if path is None:
+            return None
+        return Found(path, self.version_of(path))
+
+    def missing_message(self) -> str:
+        d = self.descriptor
+        return f"{d.name} not found (looked for {d.binary!r}); install: {d.install}"
+
+    # --- render ----------------------------------------------------------------------------
+    def template_name(self, case: str) -> str:
+        return f"{self.name}/{case}{self.descriptor.template_ext}"
+
+    def render(self, case: str, context: dict[str, Any], rundir: Path) -> Path:
+        """Write the deck for `case` into rundir; returns its path."""
+        ctx = dict(context)
+        ctx.setdefault("engine", self.name)
+        return write_deck(self.template_name(case), ctx, rundir / self.descriptor.deck_name)
+
+    # --- run -------------------------------------------------------------------------------
+    def command(self, found: Found, deck: Path, nprocs: int = 1) -> list[str]:
+        """argv from the descriptor's serial/parallel launch lines."""
+        d = self.descriptor
+        line = d.serial if nprocs <= 1 or not d.parallel else d.parallel
+        subs = {"binary": found.path, "deck": deck.name, "nprocs": str(nprocs)}
+        return [part.format(**subs) for part in line]
+
+    def environment(self) -> dict[str, str] | None:
+        return None
+
+    def launch(self, found: Found, deck: Path, timeout_s: float, nprocs: int = 1
+               ) -> ProcessOutcome:
+        return execute(self.command(found, deck, nprocs), deck.parent, timeout_s,
+                       env=self.environment())
+
+    def output_text(self, outcome: ProcessOutcome) -> str:
+        """Everything the engine said, for classification and the log tail."""
+        return outcome.stdout() + "\n" + outcome.stderr()
+
+    def classify(self, outcome: ProcessOutcome) -> tuple[RunStatus, str, str]:
+        text = self.output_text(outcome)
+        status, message = classify(outcome, text, self.deck_error_patterns)
+        return status, message, tail(text)
+
+    # --- parse -----------------------------------------------------------------------------
+    @abstractmethod
+    def parse(self, rundir: Path) -> dict[str, pd.DataFrame]:
+        """Tables (SI columns) from what the deck wrote in rundir."""
+
+
+def version_from_command(argv: list[str], timeout_s: float = 20.0) -> str:
+    """First non-empty line a version command prints (either stream, any exit status)."""
+    try:
+        p = subprocess.run(argv, capture_output=True, text=True, timeout=timeout_s)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"unknown ({exc})"
+    for line in (p.stdout + "\n" + p.stderr).splitlines():
+        if line.strip():
+            return line.strip()
+    return "unknown"

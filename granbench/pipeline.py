@@ -1,0 +1,46 @@
+"""One run end to end: context -> deck -> process -> status -> tables.
+
+`run_case` never lets a failure pass as a result: the returned RunResult says ok only when the
+engine exited cleanly, the deck printed its ok line and the parser read its output. Everything
+is recorded in rundir/run.json next to the deck, stdout, stderr and the engine's own log.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from granbench.engines.base import Engine
+from granbench.errors import GranbenchError
+from granbench.runner import RunResult, RunStatus, tail
+
+
+def run_case(engine: Engine, case: str, context: dict[str, Any], rundir: Path,
+             timeout_s: float = 600.0, nprocs: int = 1, params: dict[str, Any] | None = None
+             ) -> tuple[RunResult, dict[str, pd.DataFrame]]:
+    rundir = Path(rundir)
+    rundir.mkdir(parents=True, exist_ok=True)
+    base = dict(engine=engine.name, case=case, rundir=str(rundir), params=params or {})
+    found = engine.find()
+    if found is None:
+        result = RunResult(engine_version="", status=RunStatus.ENGINE_NOT_FOUND,
+                           message=engine.missing_message(), **base)
+        result.write(rundir / "run.json")
+        return result, {}
+    deck = engine.render(case, context, rundir)
+    outcome = engine.launch(found, deck, timeout_s, nprocs)
+    status, message, log_tail = engine.classify(outcome)
+    tables: dict[str, pd.DataFrame] = {}
+    if status is RunStatus.OK:
+        try:
+            tables = engine.parse(rundir)
+        except (GranbenchError, ValueError, OSError, KeyError) as exc:
+            status, message = RunStatus.ENGINE_CRASH, f"output unreadable: {exc}"
+            log_tail = tail(log_tail + "\n" + str(exc))
+    result = RunResult(engine_version=found.version, status=status, message=message,
+                       returncode=outcome.returncode, wall_s=outcome.wall_s, log_tail=log_tail,
+                       **base)
+    result.write(rundir / "run.json")
+    return result, tables
