@@ -1,0 +1,38 @@
+# granbench: make setup | test | verify | lint
+PYTHON ?= python3
+PIP ?= $(PYTHON) -m pip
+ENGINE_PACKAGES = liggghts yade
+
+.PHONY: setup engines install test unit verify lint clean
+
+setup: engines install
+
+# The engines come from Debian; installed only when missing and only as root.
+engines:
+	@missing=""; \
+	command -v liggghts >/dev/null || missing="$$missing liggghts"; \
+	test -x /usr/bin/yade-double || missing="$$missing yade"; \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -q && DEBIAN_FRONTEND=noninteractive \
+	      apt-get install -y -q --no-install-recommends $$missing; \
+	  else echo "missing engines:$$missing; as root: apt-get install --no-install-recommends$$missing"; exit 1; fi; \
+	fi
+
+install:
+	$(PIP) install -q ".[test]"
+
+# The README's test command: lint, unit and engine tests, then the verification suite.
+test: lint unit verify
+
+unit:
+	$(PYTHON) -m pytest -q
+
+verify:
+	$(PYTHON) -m granbench verify --json results/verify.json
+
+lint:
+	$(PYTHON) -m ruff check granbench tests
+
+clean:
+	rm -rf build dist *.egg-info .pytest_cache results/verify.json

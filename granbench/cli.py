@@ -1,0 +1,148 @@
+"""The `granbench` command line.
+
+Every user error ends as one line `granbench: error: <field>: <what is allowed>` and exit
+status 2, before anything is run; a failed check or run exits 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from granbench import __version__
+from granbench.engines import ENGINES, get_engine
+from granbench.errors import GranbenchError, InputError
+from granbench.params import parse_set_options, validate, with_overrides
+from granbench.verify import cases, suite
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2, like every other input error
+        self.exit(2, f"granbench: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="granbench", description=(
+        "Objects sliding on granular slopes, studied with LIGGGHTS, YADE and a numpy "
+        "reference DEM."))
+    p.add_argument("--version", action="version", version=f"granbench {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    d = sub.add_parser("doctor", help="find each engine, print path and version")
+    d.add_argument("--engine", action="append", choices=ENGINES,
+                   help="check only this engine (repeatable)")
+
+    r = sub.add_parser("render", help="write a case's deck without running it")
+    r.add_argument("case", help=f"one of {', '.join(cases.case_names())}")
+    r.add_argument("--engine", required=True, help=f"one of {', '.join(ENGINES)}")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a parameter (repeatable); see `granbench params CASE`")
+    r.add_argument("-o", "--out", required=True, type=Path, help="output directory")
+
+    pa = sub.add_parser("params", help="list a case's parameters, units and allowed ranges")
+    pa.add_argument("case")
+
+    v = sub.add_parser("verify", help="run the contact-level verification cases")
+    v.add_argument("--engine", action="append", help="engine to verify (repeatable); "
+                   "default: every engine that is installed")
+    v.add_argument("--case", action="append", metavar="NAME",
+                   help=f"only these items (repeatable): {', '.join(suite.item_names())}")
+    v.add_argument("--json", type=Path, help="write the rows as JSON")
+    v.add_argument("--workdir", type=Path, help="keep run directories here")
+    return p
+
+
+def _params_for(case: str, sets: list[str] | None):
+    params_type, context_fn = cases.get_case(case)
+    params = with_overrides(validate(params_type()), parse_set_options(sets))
+    return params, context_fn
+
+
+def cmd_doctor(args) -> int:
+    missing = []
+    for name in args.engine or ENGINES:
+        eng = get_engine(name)
+        found = eng.find()
+        if found is None:
+            missing.append(eng)
+            print(f"{name:9s} MISSING   {eng.missing_message()}")
+        else:
+            print(f"{name:9s} {found.path}   {found.version}")
+    mpirun = shutil.which("mpirun")
+    print(f"{'mpirun':9s} {mpirun or 'not found (LIGGGHTS runs serially)'}")
+    if missing:
+        names = ", ".join(e.name for e in missing)
+        print(f"granbench: missing: {names}; `make setup` installs them as root", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_render(args) -> int:
+    params, context_fn = _params_for(args.case, args.set)
+    eng = get_engine(args.engine)
+    deck = eng.render(args.case, context_fn(params), args.out)
+    print(deck)
+    return 0
+
+
+def cmd_params(args) -> int:
+    from granbench.params import allowed, fields_of
+
+    params_type, _ = cases.get_case(args.case)
+    validate(params_type())
+    for name, f in fields_of(params_type).items():
+        print(f"{name:24s} default {f.default!r:12}  {allowed(f)}  -- {f.metadata['doc']}")
+    return 0
+
+
+def _fmt(x) -> str:
+    return "-" if x is None else f"{x:.6g}"
+
+
+def cmd_verify(args) -> int:
+    names = args.engine or [n for n in ENGINES if get_engine(n).find() is not None]
+    engines = [get_engine(n) for n in names]
+    if not engines:
+        raise InputError("--engine", "no engine is installed; run `granbench doctor`")
+    for n in args.case or []:
+        if n not in suite.item_names():
+            raise InputError("--case", f"unknown item {n!r}; allowed: "
+                             + ", ".join(suite.item_names()))
+    workdir = args.workdir or Path(tempfile.mkdtemp(prefix="granbench-verify-"))
+    header = f"{'case':32s} {'quantity':18s} {'engine':9s} {'expected':>12s} " \
+             f"{'value':>12s} {'rel.err':>9s}  pass"
+    print(header)
+
+    def show(row: suite.Row) -> None:
+        print(f"{row.case:32s} {row.quantity:18s} {row.engine:9s} {_fmt(row.expected):>12s} "
+              f"{_fmt(row.value):>12s} {_fmt(row.rel_error):>9s}  "
+              f"{'yes' if row.passed else 'NO'}" + (f"  ({row.note})" if row.note else ""),
+              flush=True)
+
+    rows = suite.run_suite(engines, workdir, args.case, on_row=show)
+    failed = [r for r in rows if not r.passed]
+    print(f"{len(rows) - len(failed)}/{len(rows)} checks passed; runs in {workdir}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps([r.as_json() for r in rows], indent=1))
+    return 1 if failed else 0
+
+
+COMMANDS = {"doctor": cmd_doctor, "render": cmd_render, "params": cmd_params,
+            "verify": cmd_verify}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except InputError as exc:
+        print(f"granbench: error: {exc}", file=sys.stderr)
+        return 2
+    except GranbenchError as exc:
+        print(f"granbench: {exc}", file=sys.stderr)
+        return exc.exit_code

@@ -1,0 +1,211 @@
+"""The verification suite: each item is one run of a case with an analytic expectation.
+
+Tolerances (relative unless stated):
+- elastic Hertz quantities (max overlap, max force, contact duration) and restitution: 1 %;
+- linear (hooke) contact duration: 1 %;
+- oblique impact, gross-sliding branch (tan >= 1.2 x 3.5 mu (1+e)): 2 % on the tangential
+  rebound and spin, because the tangential spring needs part of the contact to reach the
+  Coulomb cap; below the sliding limit the spin must respect the Coulomb bound within 1 %;
+- incline accelerations: 2 % (fitted on the velocity after the contact has settled);
+  'stays' cases: final speed below 1 % of the free-sliding speed g sin(theta) t.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from granbench.engines.base import Engine
+from granbench.errors import GranbenchError
+from granbench.params import validate
+from granbench.pipeline import run_case
+from granbench.verify import measure
+from granbench.verify.cases import (
+    GRAVITY,
+    ImpactParams,
+    InclineParams,
+    impact_context,
+    impact_expected,
+    incline_context,
+)
+
+
+@dataclass
+class Row:
+    case: str
+    quantity: str
+    engine: str
+    value: float | None
+    expected: float | None
+    rel_error: float | None
+    passed: bool
+    tolerance: float
+    kind: str = "rel"  # rel: |v-e|/|e| <= tol; abs: |v-e| <= tol; max: v <= e (1 + tol)
+    note: str = ""
+
+    def as_json(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Check:
+    quantity: str
+    expected: Callable[[dict[str, float]], float]  # may use the measured values
+    tolerance: float
+    kind: str = "rel"
+
+
+@dataclass(frozen=True)
+class Item:
+    name: str
+    case: str
+    params: ImpactParams | InclineParams
+    checks: tuple[Check, ...]
+
+
+def _const(x: float) -> Callable[[dict[str, float]], float]:
+    return lambda _m: x
+
+
+GLASS = dict(radius_m=0.01, young_pa=4.8e10, poisson=0.2, density_kg_m3=2800.0)
+ALUMINIUM = dict(radius_m=0.1, young_pa=7.0e10, poisson=0.3, density_kg_m3=2699.0)
+ALUMINA = dict(radius_m=0.0025, young_pa=3.8e11, poisson=0.23, density_kg_m3=4000.0)
+OBLIQUE_MU, OBLIQUE_E, OBLIQUE_VN = 0.092, 0.98, 3.9
+
+
+def _elastic(p: ImpactParams) -> tuple[Check, ...]:
+    exp = impact_expected(p)
+    return tuple(Check(q, _const(exp[q]), 0.01) for q in ("delta_max", "force_max",
+                                                          "contact_time"))
+
+
+def _items() -> list[Item]:
+    items: list[Item] = []
+    p1 = ImpactParams(geometry="pair", **GLASS, speed_m_s=10.0)
+    items.append(Item("co1-hertz-pair", "impact", p1, _elastic(p1)))
+    p2 = ImpactParams(geometry="wall", **ALUMINIUM, speed_m_s=0.2)
+    items.append(Item("co2-hertz-wall", "impact", p2, _elastic(p2)))
+    for model in ("hertz", "hooke"):
+        for e in (0.2, 0.4, 0.6, 0.8, 1.0):
+            p = ImpactParams(geometry="wall", model=model, **GLASS, speed_m_s=1.0,
+                             restitution=e)
+            checks = [Check("restitution", _const(e), 0.01)]
+            if model == "hooke":
+                checks.append(Check("contact_time", _const(impact_expected(p)["contact_time"]),
+                                    0.01))
+            items.append(Item(f"co3-{model}-e{e:.1f}", "impact", p, tuple(checks)))
+    limit = 3.5 * OBLIQUE_MU * (1 + OBLIQUE_E)
+    for tan in (0.2, 0.4, 1.0, 1.5, 2.0):
+        p = ImpactParams(geometry="wall", **ALUMINA, restitution=OBLIQUE_E,
+                         friction=OBLIQUE_MU, speed_m_s=OBLIQUE_VN,
+                         tangential_speed_m_s=tan * OBLIQUE_VN)
+        # the rigid-body answer is written with the run's own normal restitution
+        if tan >= 1.2 * limit:
+            checks = (
+                Check("vt_out", lambda m, t=tan: t - OBLIQUE_MU * (1 + m["restitution"]), 0.02),
+                Check("omega_r", lambda m: 2.5 * OBLIQUE_MU * (1 + m["restitution"]), 0.02),
+            )
+        else:
+            checks = (Check("omega_r", lambda m: 2.5 * OBLIQUE_MU * (1 + m["restitution"]),
+                            0.01, kind="max"),
+                      Check("vt_out", _const(tan), 0.0, kind="max"))
+        items.append(Item(f"co4-tan{tan:.1f}", "impact", p, checks))
+
+    def sin_cos(theta: float) -> tuple[float, float]:
+        r = math.radians(theta)
+        return math.sin(r), math.cos(r)
+
+    s, c = sin_cos(10.0)
+    items.append(Item("incline-sphere-rolls", "incline", InclineParams(theta_deg=10.0),
+                      (Check("acceleration", _const(5 / 7 * GRAVITY * s), 0.02),)))
+    s, c = sin_cos(50.0)
+    items.append(Item("incline-sphere-slips", "incline", InclineParams(theta_deg=50.0),
+                      (Check("acceleration", _const(GRAVITY * (s - 0.3 * c)), 0.02),)))
+    rr = dict(friction=0.5, rolling_friction=0.2)
+    items.append(Item("incline-rolling-friction-holds", "incline",
+                      InclineParams(theta_deg=8.0, **rr),
+                      (Check("final_speed_ratio", _const(0.0), 0.01, kind="abs"),)))
+    s, c = sin_cos(20.0)
+    items.append(Item("incline-rolling-friction-rolls", "incline",
+                      InclineParams(theta_deg=20.0, **rr),
+                      (Check("acceleration", _const(5 / 7 * GRAVITY * (s - 0.2 * c)), 0.02),)))
+    items.append(Item("incline-pair-holds", "incline", InclineParams(body="pair", theta_deg=12.0),
+                      (Check("final_speed_ratio", _const(0.0), 0.01, kind="abs"),)))
+    s, c = sin_cos(25.0)
+    items.append(Item("incline-pair-slides", "incline", InclineParams(body="pair", theta_deg=25.0),
+                      (Check("acceleration", _const(GRAVITY * (s - 0.3 * c)), 0.02),)))
+    return items
+
+
+ITEMS = _items()
+
+
+def item_names() -> list[str]:
+    return [i.name for i in ITEMS]
+
+
+def measure_item(item: Item, tables: dict) -> dict[str, float]:
+    df = tables["particles"]
+    if item.case == "impact":
+        return measure.impact_quantities(df, item.params.geometry)
+    m = measure.incline_motion(df)
+    free = GRAVITY * math.sin(math.radians(item.params.theta_deg)) * m["duration"]
+    m["final_speed_ratio"] = abs(m["final_speed"]) / free if free > 0 else abs(m["final_speed"])
+    return m
+
+
+def judge(check: Check, value: float, expected: float) -> tuple[float | None, bool]:
+    if check.kind == "abs":
+        return None, abs(value - expected) <= check.tolerance
+    rel = abs(value - expected) / abs(expected) if expected else None
+    if check.kind == "max":
+        return rel, value <= expected * (1 + check.tolerance) + 1e-12
+    return rel, rel is not None and rel <= check.tolerance
+
+
+def context_for(item: Item) -> dict:
+    p = validate(item.params)
+    return impact_context(p) if item.case == "impact" else incline_context(p)
+
+
+def run_item(engine: Engine, item: Item, workdir: Path, timeout_s: float = 300.0) -> list[Row]:
+    rundir = workdir / engine.name / item.name
+    result, tables = run_case(engine, item.case, context_for(item), rundir, timeout_s,
+                              params=asdict(item.params))
+    rows: list[Row] = []
+    measured: dict[str, float] = {}
+    note = ""
+    if result.ok:
+        try:
+            measured = measure_item(item, tables)
+        except GranbenchError as exc:
+            note = f"measurement failed: {exc}"
+    else:
+        note = f"{result.status.value}: {result.message}"
+    for check in item.checks:
+        if measured:
+            expected = check.expected(measured)
+            value = measured[check.quantity]
+            rel, ok = judge(check, value, expected)
+        else:
+            expected, value, rel, ok = None, None, None, False
+        rows.append(Row(item.name, check.quantity, engine.name, value, expected, rel, ok,
+                        check.tolerance, check.kind, note))
+    return rows
+
+
+def run_suite(engines: Iterable[Engine], workdir: Path, names: Iterable[str] | None = None,
+              on_row: Callable[[Row], None] | None = None) -> list[Row]:
+    wanted = set(names) if names else None
+    rows: list[Row] = []
+    for engine in engines:
+        for item in ITEMS:
+            if wanted and item.name not in wanted:
+                continue
+            for row in run_item(engine, item, workdir):
+                rows.append(row)
+                if on_row:
+                    on_row(row)
+    return rows
