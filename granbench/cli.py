@@ -104,14 +104,14 @@ def _fmt(x) -> str:
 
 
 def cmd_verify(args) -> int:
-    names = args.engine or [n for n in ENGINES if get_engine(n).find() is not None]
-    engines = [get_engine(n) for n in names]
-    if not engines:
-        raise InputError("--engine", "no engine is installed; run `granbench doctor`")
     for n in args.case or []:
         if n not in suite.item_names():
             raise InputError("--case", f"unknown item {n!r}; allowed: "
                              + ", ".join(suite.item_names()))
+    names = args.engine or [n for n in ENGINES if get_engine(n).locate() is not None]
+    engines = [get_engine(n) for n in names]
+    if not engines:
+        raise InputError("--engine", "no engine is installed; run `granbench doctor`")
     workdir = args.workdir or Path(tempfile.mkdtemp(prefix="granbench-verify-"))
     header = f"{'case':32s} {'quantity':18s} {'engine':9s} {'expected':>12s} " \
              f"{'value':>12s} {'rel.err':>9s}  pass"
