@@ -49,7 +49,7 @@ def hertz_impact(R_eff: float, m_eff: float, E_eff: float, v: float) -> dict[str
 
 
 def linear_damping_ratio(e: float) -> float:
-    """zeta such that a linear spring-dashpot has restitution e: e = exp(-pi zeta/sqrt(1-zeta^2))."""
+    """zeta giving a linear spring-dashpot restitution e = exp(-pi zeta / sqrt(1 - zeta^2))."""
     if e >= 1.0:
         return 0.0
     ln = math.log(e)

@@ -18,8 +18,10 @@ from granbench.runner import RunResult, RunStatus, tail
 
 
 def run_case(engine: Engine, case: str, context: dict[str, Any], rundir: Path,
-             timeout_s: float = 600.0, nprocs: int = 1, params: dict[str, Any] | None = None
+             timeout_s: float = 600.0, nprocs: int = 1, params: dict[str, Any] | None = None,
+             inputs: dict[str, pd.DataFrame] | None = None
              ) -> tuple[RunResult, dict[str, pd.DataFrame]]:
+    """`inputs` are tables the deck reads (written by the engine adapter before rendering)."""
     rundir = Path(rundir)
     rundir.mkdir(parents=True, exist_ok=True)
     base = dict(engine=engine.name, case=case, rundir=str(rundir), params=params or {})
@@ -29,6 +31,7 @@ def run_case(engine: Engine, case: str, context: dict[str, Any], rundir: Path,
                            message=engine.missing_message(), **base)
         result.write(rundir / "run.json")
         return result, {}
+    engine.write_inputs(rundir, inputs or {})
     deck = engine.render(case, context, rundir)
     outcome = engine.launch(found, deck, timeout_s, nprocs)
     status, message, log_tail = engine.classify(outcome)

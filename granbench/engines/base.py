@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import shutil
 import subprocess
-import tomllib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import cached_property
@@ -23,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+import tomllib
 
 from granbench.render import write_deck
 from granbench.resources import descriptors_dir
@@ -107,6 +107,13 @@ class Engine(ABC):
         ctx.setdefault("engine", self.name)
         return write_deck(self.template_name(case), ctx, rundir / self.descriptor.deck_name)
 
+    def write_inputs(self, rundir: Path, inputs: dict[str, pd.DataFrame]) -> None:
+        """Write input tables (e.g. the initial grains) for the deck to read: by default
+        whitespace text `<name>.txt` with a `# col col ...` header; adapters whose engine
+        needs another format override this."""
+        for name, table in inputs.items():
+            write_table(rundir / f"{name}.txt", table)
+
     # --- run -------------------------------------------------------------------------------
     def command(self, found: Found, deck: Path, nprocs: int = 1) -> list[str]:
         """argv from the descriptor's serial/parallel launch lines."""
@@ -148,3 +155,13 @@ def version_from_command(argv: list[str], timeout_s: float = 20.0) -> str:
         if line.strip():
             return line.strip()
     return "unknown"
+
+
+def write_table(path: Path, table: pd.DataFrame) -> None:
+    """Numbers only, full precision, one header line naming the columns."""
+    cols = list(table.columns)
+    data = table.astype(float).to_numpy()
+    with open(path, "w") as fh:
+        fh.write("# " + " ".join(cols) + "\n")
+        for row in data:
+            fh.write(" ".join(repr(float(v)) for v in row) + "\n")

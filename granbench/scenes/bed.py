@@ -1,0 +1,94 @@
+"""Scene `bed`: pour polydisperse beads into a box, let them settle, level, measure.
+
+Pouring is the fall of a loose lattice cloud (packing.loose_cloud, the same for every engine)
+under gravity onto the z = 0 base; the engine stops when the kinetic energy per grain falls
+below `settle_ke_ratio` m g d. granbench then levels the bed at `depth_d` d, freezes the base
+layer when base = rough, and measures the packing fraction in the bulk and the surface height.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import pandas as pd
+
+from granbench import contact
+from granbench.errors import InputError
+from granbench.params import param
+from granbench.scenes import packing
+from granbench.scenes.grains import GRAVITY, GrainParams
+
+
+@dataclass(frozen=True)
+class BedParams(GrainParams):
+    """Box in grain diameters: length along the slope (x), width (y), bed depth (z)."""
+
+    length_d: float = param(20.0, "box length L/d (down-slope, x)", lo=4.0, hi=2000.0)
+    width_d: float = param(10.0, "box width W/d (y)", lo=4.0, hi=2000.0)
+    depth_d: float = param(6.0, "bed depth after leveling H/d", lo=2.0, hi=200.0)
+    lateral: str = param("periodic", "lateral boundaries", choices=("periodic", "walls"))
+    base: str = param("rough", "rough = bottom layer of frozen grains; flat = bare wall",
+                      choices=("rough", "flat"))
+    settle_ke_ratio: float = param(1e-5, "settled when KE per grain < this x m g d", lo=1e-12,
+                                   hi=1.0)
+    max_settle_s: float = param(2.0, "longest settling time", unit="s", lo=1e-3, hi=100.0)
+
+    @property
+    def lx(self) -> float:
+        return self.length_d * self.diameter_m
+
+    @property
+    def ly(self) -> float:
+        return self.width_d * self.diameter_m
+
+    def n_grains(self) -> int:
+        """Enough grains to fill depth_d + 1.5 d at packing fraction 0.6 (the excess is
+        leveled off)."""
+        r_mean = self.diameter_m / 2
+        v_mean = 4 / 3 * math.pi * r_mean**3 * (1 + (self.polydispersity - 1) ** 2
+                                                  / (self.polydispersity + 1) ** 2)
+        return math.ceil(0.6 * self.lx * self.ly * (self.depth_d + 1.5) * self.diameter_m
+                         / v_mean)
+
+    def check(self) -> None:
+        if self.n_grains() > 200_000:
+            raise InputError("length_d", f"box holds {self.n_grains()} grains; at most 200000")
+
+
+def initial_grains(p: BedParams) -> pd.DataFrame:
+    return packing.loose_cloud(p.n_grains(), p.lx, p.ly, p.r_min, p.r_max, p.seed,
+                               z0=0.0)
+
+
+def bed_context(p: BedParams, grains: pd.DataFrame) -> dict[str, Any]:
+    d = p.diameter_m
+    lz = float((grains.z + grains.radius).max()) + 2 * d
+    m = contact.sphere_mass(d / 2, p.density_kg_m3)
+    fall = math.sqrt(2 * lz / GRAVITY)
+    steps = math.ceil(p.max_settle_s / p.dt)
+    v_max = GRAVITY * fall * 2
+    return {
+        "case": "bed", **p.material_context(), "natoms": len(grains),
+        "lateral": p.lateral, "lx": p.lx, "ly": p.ly, "lz": lz,
+        "box_lo": [-d if p.lateral == "walls" else -1e9, -d if p.lateral == "walls" else -1e9,
+                   -d],
+        "box_hi": [p.lx + d if p.lateral == "walls" else 1e9,
+                   p.ly + d if p.lateral == "walls" else 1e9, lz + d],
+        "theta_deg": 0.0, "steps": steps, "check_every": max(1, round(0.01 / p.dt)),
+        "min_steps": math.ceil(fall / p.dt),
+        "ke_settled": p.settle_ke_ratio * m * GRAVITY * d * len(grains),
+        "ke_max": len(grains) * m * v_max**2, "grains_file": "grains.txt",
+    }
+
+
+def finish_bed(p: BedParams, settled: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, float]]:
+    """Level, freeze the base, measure: the prepared bed and its summary."""
+    d = p.diameter_m
+    bed = packing.level(settled, p.depth_d * d)
+    if p.base == "rough":
+        bed = packing.freeze_base(bed, d)
+    h = packing.surface_height(bed, p.lx, p.ly, d)
+    phi = packing.packing_fraction(bed, p.lx, p.ly, 1.5 * d, h - 1.5 * d)
+    return bed, {"packing_fraction": phi, "surface_height_m": h, "n_grains": float(len(bed))}

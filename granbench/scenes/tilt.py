@@ -1,0 +1,84 @@
+"""Scene `tilt`: rotate gravity at a set rate until the prepared bed avalanches.
+
+Gravity is g (sin theta, 0, -cos theta) with theta = theta_start + rate t. The avalanche
+criterion (documented, the same in every engine): the mean down-slope displacement of the
+surface grains (centre within one diameter of the surface) since the start of the tilt exceeds
+`avalanche_disp_d` grain diameters. The kinetic energy is recorded alongside. The deck stops at
+the criterion (early stop) or at theta_max.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from granbench import contact
+from granbench.errors import InputError
+from granbench.params import param
+from granbench.scenes.bed import BedParams
+from granbench.scenes.grains import GRAVITY
+
+
+@dataclass(frozen=True)
+class TiltParams(BedParams):
+    theta_start_deg: float = param(15.0, "angle the tilt starts from", unit="deg", lo=0.0,
+                                   hi=60.0)
+    rate_deg_s: float = param(10.0, "tilt rate", unit="deg/s", lo=0.01, hi=1000.0)
+    theta_max_deg: float = param(45.0, "give up at this angle", unit="deg", lo=1.0, hi=89.0)
+    avalanche_disp_d: float = param(0.5, "avalanche when surface grains moved this far (in d)",
+                                    lo=1e-3, hi=100.0)
+    sample_every_deg: float = param(0.1, "time-series sampling", unit="deg", lo=1e-4, hi=5.0)
+
+    def check(self) -> None:
+        super().check()
+        if self.theta_max_deg <= self.theta_start_deg:
+            raise InputError("theta_max_deg", f"must exceed theta_start_deg "
+                             f"({self.theta_start_deg:g}); allowed: ({self.theta_start_deg:g}, "
+                             "89] deg")
+
+
+def mark_surface(bed: pd.DataFrame, surface_z: float, d: float) -> pd.DataFrame:
+    out = bed.copy()
+    out["surface"] = (out.z > surface_z - d) & ~out.frozen
+    return out
+
+
+def tilt_context(p: TiltParams, bed: pd.DataFrame) -> dict[str, Any]:
+    d = p.diameter_m
+    lz = float((bed.z + bed.radius).max()) + 4 * d
+    duration = (p.theta_max_deg - p.theta_start_deg) / p.rate_deg_s
+    m = contact.sphere_mass(d / 2, p.density_kg_m3)
+    sample = max(1, round(p.sample_every_deg / p.rate_deg_s / p.dt))
+    walls = p.lateral == "walls"
+    return {
+        "case": "tilt", **p.material_context(), "natoms": len(bed), "lateral": p.lateral,
+        "lx": p.lx, "ly": p.ly, "lz": lz,
+        "box_lo": [-d if walls else -1e9, -d if walls else -1e9, -d],
+        "box_hi": [p.lx + d if walls else 1e9, p.ly + d if walls else 1e9, lz + 50 * d],
+        "theta_start_deg": p.theta_start_deg, "rate_deg_s": p.rate_deg_s,
+        "theta_deg": p.theta_start_deg,
+        "steps": math.ceil(duration / p.dt), "check_every": sample, "sample_every": sample,
+        "avalanche_disp": p.avalanche_disp_d * d,
+        # an avalanche of the whole bed sliding freely for the run bounds the kinetic energy
+        "ke_max": len(bed) * m * (GRAVITY * duration) ** 2 + 1e-300,
+        "grains_file": "grains.txt",
+    }
+
+
+def avalanche_angle(series: pd.DataFrame, threshold: float) -> float:
+    """theta [deg] where the mean surface displacement first crosses `threshold`, linearly
+    interpolated between samples; NaN when it never does."""
+    s = series.sort_values("time")
+    disp, theta = s.surface_disp.to_numpy(), s.theta_deg.to_numpy()
+    above = np.nonzero(disp > threshold)[0]
+    if above.size == 0:
+        return math.nan
+    i = int(above[0])
+    if i == 0:
+        return float(theta[0])
+    f = (threshold - disp[i - 1]) / (disp[i] - disp[i - 1])
+    return float(theta[i - 1] + f * (theta[i] - theta[i - 1]))

@@ -1,0 +1,74 @@
+"""Scene parameters and grain-table geometry, without engines."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from granbench.errors import InputError
+from granbench.params import validate, with_overrides
+from granbench.scenes import packing
+from granbench.scenes.bed import BedParams, finish_bed, initial_grains
+from granbench.scenes.grains import engine_seed
+from granbench.scenes.tilt import TiltParams, avalanche_angle
+
+
+def test_engine_seeds_are_distinct_primes_above_10000():
+    seeds = [engine_seed(i) for i in range(20)]
+    assert len(set(seeds)) == 20 and min(seeds) > 10000
+    for s in seeds:
+        assert all(s % k for k in range(2, int(math.isqrt(s)) + 1))
+
+
+def test_loose_cloud_has_no_overlap_and_is_reproducible():
+    p = validate(BedParams(length_d=8, width_d=6, depth_d=4))
+    a, b = initial_grains(p), initial_grains(p)
+    pd.testing.assert_frame_equal(a, b)
+    xyz = a[["x", "y", "z"]].to_numpy()
+    dist = np.linalg.norm(xyz[:, None] - xyz[None], axis=-1)
+    np.fill_diagonal(dist, np.inf)
+    assert (dist >= a.radius.to_numpy()[:, None] + a.radius.to_numpy()[None]).all()
+    r = a.radius
+    assert r.min() >= p.r_min and r.max() <= p.r_max
+    assert p.r_max / p.r_min == pytest.approx(1.2)
+    assert (p.r_min + p.r_max) == pytest.approx(p.diameter_m)
+
+
+def test_slab_volume_is_exact():
+    z, r = np.array([0.0, 0.3]), np.array([1.0, 0.5])
+    full = packing.slab_volume(z, r, -10, 10)
+    assert full == pytest.approx(4 / 3 * math.pi * r**3)
+    half = packing.slab_volume(z, r, -10, z)
+    assert half == pytest.approx(2 / 3 * math.pi * r**3)
+
+
+def test_packing_fraction_of_simple_cubic_lattice():
+    a = 1.0
+    g = np.arange(10) * a + a / 2
+    x, y, z = (v.ravel() for v in np.meshgrid(g, g, g, indexing="ij"))
+    t = pd.DataFrame({"x": x, "y": y, "z": z, "radius": a / 2})
+    assert packing.packing_fraction(t, 10, 10, 2.0, 8.0) == pytest.approx(math.pi / 6, rel=1e-9)
+
+
+def test_finish_bed_levels_and_freezes():
+    p = validate(BedParams(length_d=8, width_d=6, depth_d=3))
+    bed, info = finish_bed(p, initial_grains(p))
+    assert bed.z.max() <= 3 * p.diameter_m
+    assert bed.frozen.any() and (bed[bed.frozen].z < p.diameter_m).all()
+    assert list(bed.id) == list(range(1, len(bed) + 1))
+    assert 0 < info["packing_fraction"] < 0.74
+
+
+def test_avalanche_angle_interpolates():
+    s = pd.DataFrame({"time": [0, 1, 2, 3], "theta_deg": [20, 21, 22, 23],
+                      "surface_disp": [0.0, 0.1, 0.3, 1.0]})
+    assert avalanche_angle(s, 0.2) == pytest.approx(21.5)
+    assert math.isnan(avalanche_angle(s, 5.0))
+
+
+def test_bad_scene_input():
+    with pytest.raises(InputError, match="theta_max_deg: must exceed theta_start_deg"):
+        with_overrides(TiltParams(), {"theta_start_deg": "30", "theta_max_deg": "20"})
+    with pytest.raises(InputError, match="lateral: 'open' is not allowed; one of periodic, walls"):
+        with_overrides(BedParams(), {"lateral": "open"})
