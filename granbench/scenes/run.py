@@ -1,0 +1,108 @@
+"""Running a scene once: inputs -> engine run -> scene result, with prepared beds reused.
+
+A prepared bed is keyed by the engine, its version and every bed parameter (seed included):
+`bed_key`. It is stored as beds/<key>.csv under the cache directory (GRANBENCH_CACHE, else
+~/.cache/granbench) and reused by every tilt/slider run that starts from it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from granbench.engines.base import Engine
+from granbench.errors import InputError
+from granbench.params import validate, with_overrides
+from granbench.pipeline import run_case
+from granbench.runner import RunResult, RunStatus
+from granbench.scenes import bed as bed_scene
+from granbench.scenes import tilt as tilt_scene
+
+SCENES = {"bed": bed_scene.BedParams, "tilt": tilt_scene.TiltParams}
+
+
+@dataclass
+class SceneResult:
+    scene: str
+    run: RunResult
+    summary: dict[str, Any] = field(default_factory=dict)
+    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
+
+
+def scene_params(scene: str, overrides: dict[str, str]):
+    if scene not in SCENES:
+        raise InputError("SCENE", f"unknown scene {scene!r}; allowed: {', '.join(SCENES)}")
+    return with_overrides(validate(SCENES[scene]()), overrides)
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("GRANBENCH_CACHE") or Path.home() / ".cache" / "granbench"
+    return Path(root)
+
+
+def bed_key(p: bed_scene.BedParams, engine: str, version: str) -> str:
+    names = [f.name for f in dataclasses.fields(bed_scene.BedParams)]
+    blob = json.dumps({"engine": engine, "version": version,
+                       **{n: getattr(p, n) for n in names}}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def _bed_only(p: bed_scene.BedParams) -> bed_scene.BedParams:
+    names = [f.name for f in dataclasses.fields(bed_scene.BedParams)]
+    return bed_scene.BedParams(**{n: getattr(p, n) for n in names})
+
+
+def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s: float
+                ) -> SceneResult:
+    """Run the bed scene (or load it from the cache) and return the prepared bed."""
+    p = _bed_only(p)
+    found = engine.find()
+    version = found.version if found else ""
+    path = cache_dir() / "beds" / f"{bed_key(p, engine.name, version)}.csv"
+    grains = bed_scene.initial_grains(p)
+    if found and path.exists():
+        bed = pd.read_csv(path)
+        _, info = bed_scene.finish_bed(p, bed)
+        run = RunResult(engine.name, version, "bed", RunStatus.OK, "reused prepared bed",
+                        str(path))
+        return SceneResult("bed", run, {**info, "reused": True}, {"bed": bed})
+    ctx = bed_scene.bed_context(p, grains)
+    run, tables = run_case(engine, "bed", ctx, outdir / "bed", timeout_s,
+                           params=dataclasses.asdict(p), inputs={"grains": grains})
+    if not run.ok:
+        return SceneResult("bed", run)
+    settled = tables["grains"].merge(grains[["id", "frozen"]], on="id")
+    bed, info = bed_scene.finish_bed(p, settled)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    bed.to_csv(tmp, index=False)
+    tmp.replace(path)  # atomic: a half-written bed never looks prepared
+    return SceneResult("bed", run, {**info, "reused": False}, {"bed": bed, **tables})
+
+
+def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float = 3600.0
+              ) -> SceneResult:
+    outdir.mkdir(parents=True, exist_ok=True)
+    prepared = prepare_bed(engine, p, outdir, timeout_s)
+    if scene == "bed" or not prepared.run.ok:
+        return prepared
+    bed = prepared.tables["bed"]
+    surface = prepared.summary["surface_height_m"]
+    grains = tilt_scene.mark_surface(bed, surface, p.diameter_m)
+    ctx = tilt_scene.tilt_context(p, grains)
+    run, tables = run_case(engine, "tilt", ctx, outdir / "tilt", timeout_s,
+                           params=dataclasses.asdict(p), inputs={"grains": grains})
+    if not run.ok:
+        return SceneResult("tilt", run)
+    series = tables["series"]
+    theta_a = tilt_scene.avalanche_angle(series, ctx["avalanche_disp"])
+    summary = {"theta_a_deg": theta_a, "bed_reused": prepared.summary["reused"],
+               "packing_fraction": prepared.summary["packing_fraction"]}
+    return SceneResult("tilt", run, summary, {"series": series})
