@@ -1,0 +1,83 @@
+"""The reader of the YADE scripts' particles.txt, on synthetic files (no yade needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from granbench.parse.yade_output import (
+    COLUMNS,
+    FILENAME,
+    YadeOutputError,
+    parse_rundir,
+    read_particles,
+)
+
+HEADER = "# " + " ".join(COLUMNS) + "\n"
+
+
+def _row(step: int, pid: int, x: float) -> list[float]:
+    return [step, step * 1e-6, pid, x, 0.0, 0.1, 1.0, 0, 0, 0, 0, 0, -2.5, 0, 0, 0.01, 0.0117]
+
+
+def _write(path: Path, rows: list[list[float]], header: str = HEADER) -> Path:
+    with open(path, "w") as f:
+        f.write(header)
+        np.savetxt(f, np.array(rows), fmt="%.17g")
+    return path
+
+
+def test_reads_frames_sorted_with_int_steps_and_ids(tmp_path: Path) -> None:
+    _write(tmp_path / FILENAME, [_row(0, 2, 0.5), _row(0, 1, -0.5), _row(10, 1, -0.4),
+                                 _row(10, 2, 0.4)])
+    df = parse_rundir(tmp_path)["particles"]
+    assert tuple(df.columns) == COLUMNS
+    assert df["step"].dtype == np.int64 and df["id"].dtype == np.int64
+    assert df[["step", "id"]].values.tolist() == [[0, 1], [0, 2], [10, 1], [10, 2]]
+    assert df["x"].tolist() == [-0.5, 0.5, -0.4, 0.4]
+    assert df["time"].iloc[-1] == pytest.approx(1e-5)
+    assert df["fx"].iloc[0] == -2.5
+
+
+def test_full_precision_round_trip(tmp_path: Path) -> None:
+    x = 0.1 + 0.2
+    _write(tmp_path / FILENAME, [_row(0, 1, x)])
+    assert read_particles(tmp_path / FILENAME)["x"].iloc[0] == x
+
+
+def test_single_row_file(tmp_path: Path) -> None:
+    _write(tmp_path / FILENAME, [_row(0, 1, 0.0)])
+    assert len(read_particles(tmp_path / FILENAME)) == 1
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(YadeOutputError, match="no YADE output"):
+        parse_rundir(tmp_path)
+
+
+def test_wrong_header(tmp_path: Path) -> None:
+    _write(tmp_path / FILENAME, [_row(0, 1, 0.0)], header="# step time id x y z\n")
+    with pytest.raises(YadeOutputError, match="header"):
+        read_particles(tmp_path / FILENAME)
+
+
+def test_no_frames(tmp_path: Path) -> None:
+    (tmp_path / FILENAME).write_text(HEADER)
+    with pytest.raises(YadeOutputError, match="no frames"):
+        read_particles(tmp_path / FILENAME)
+
+
+def test_short_row(tmp_path: Path) -> None:
+    (tmp_path / FILENAME).write_text(HEADER + "0 0 1 0.5\n")
+    with pytest.raises(YadeOutputError):
+        read_particles(tmp_path / FILENAME)
+
+
+def test_non_finite(tmp_path: Path) -> None:
+    row = _row(0, 1, 0.0)
+    row[3] = float("nan")
+    _write(tmp_path / FILENAME, [row])
+    with pytest.raises(YadeOutputError, match="non-finite"):
+        read_particles(tmp_path / FILENAME)
