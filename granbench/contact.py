@@ -7,6 +7,7 @@ values in the project's engine notes.
 
 from __future__ import annotations
 
+import functools
 import math
 
 
@@ -97,3 +98,114 @@ def oblique_impact_walton(tan_theta_in: float, mu: float, e: float) -> dict[str,
         vt_out = omega_r = 5.0 / 7.0 * tan_theta_in
     return {"vt_out": vt_out, "omega_r": omega_r, "sliding": tan_theta_in >= limit,
             "limit": limit}
+
+
+# --- restitution of damped contacts -------------------------------------------------------
+# Engines differ in how restitution becomes damping and in whether the normal force may turn
+# attractive at the end of a contact ("tension"). granbench defines e as the measured ratio of
+# rebound to impact normal speed of a contact whose force never pulls (no tension), and hands
+# every engine the damping that gives exactly that e under its own force law.
+
+
+def linear_no_tension(e: float) -> dict[str, float]:
+    """Damping ratio zeta giving restitution e for a linear spring-dashpot whose force is
+    clamped at zero, and the contact time (overlap > 0) in units of 1/omega0.
+
+    With delta = (v0/wd) exp(-zeta w0 t) sin(wd t), the force k delta + gamma delta' vanishes
+    at tan(wd t_f) = -2 zeta sqrt(1-zeta^2) / (1 - 2 zeta^2); the bodies then leave with
+    speed |delta'(t_f)| and the overlap closes after a further delta(t_f)/|delta'(t_f)|.
+    """
+    if e >= 1.0:
+        return {"zeta": 0.0, "contact_time_w0": math.pi}
+
+    def rebound(zeta: float) -> tuple[float, float]:
+        s = math.sqrt(1.0 - zeta**2)
+        # first zero of the force after the overlap peaked (wd t_f in (0, pi))
+        phase = math.atan2(2.0 * zeta * s, -(1.0 - 2.0 * zeta**2))
+        t_f = phase / s
+        decay = math.exp(-zeta * t_f)
+        delta = decay * math.sin(phase) / s
+        speed = decay * (math.cos(phase) - zeta * math.sin(phase) / s)
+        return -speed, t_f + delta / max(-speed, 1e-300)
+
+    lo, hi = 0.0, 1.0 - 1e-9  # underdamped only: e >= 0.1353 (zeta -> 1)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if rebound(mid)[0] > e:
+            lo = mid
+        else:
+            hi = mid
+    zeta = 0.5 * (lo + hi)
+    e_reached, t_c = rebound(zeta)
+    if abs(e_reached - e) > 1e-9:
+        raise ValueError(f"restitution {e} is below what a no-tension linear contact can give")
+    return {"zeta": zeta, "contact_time_w0": t_c}
+
+
+def linear_restitution_with_tension(zeta: float) -> float:
+    """e of a linear spring-dashpot whose force may pull at the end: exp(-pi zeta/sqrt(1-z^2))."""
+    return math.exp(-math.pi * zeta / math.sqrt(1.0 - zeta**2))
+
+
+def hertz_restitution(beta: float, tension: bool = False, steps: int = 4000) -> float:
+    """Restitution of a Hertz contact with LIGGGHTS-style damping
+    F = kn delta + gamma_n delta',  kn = 4/3 E* sqrt(R* delta),
+    gamma_n = 2 sqrt(5/6) beta sqrt(Sn m*),  Sn = 2 E* sqrt(R* delta),
+    which in units of the impact scales is x'' = -x^1.5 - sqrt(5) beta x^0.25 x' (the result
+    does not depend on speed, size or stiffness). RK4 until the overlap closes, or until the
+    force vanishes when tension is not allowed (the bodies then fly apart at that speed).
+    """
+    if beta <= 0:
+        return 1.0
+    c = math.sqrt(5.0) * beta
+
+    def acc(x: float, v: float) -> float:
+        xp = max(x, 0.0)
+        return -(xp**1.5) - c * xp**0.25 * v
+
+    h = 4.0 / steps
+    x, v = 0.0, 1.0
+    for _ in range(20 * steps):
+        k1x, k1v = v, acc(x, v)
+        k2x, k2v = v + 0.5 * h * k1v, acc(x + 0.5 * h * k1x, v + 0.5 * h * k1v)
+        k3x, k3v = v + 0.5 * h * k2v, acc(x + 0.5 * h * k2x, v + 0.5 * h * k2v)
+        k4x, k4v = v + h * k3v, acc(x + h * k3x, v + h * k3v)
+        x += h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
+        v += h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        if x <= 0.0 or (not tension and v < 0 and acc(x, v) >= 0.0):
+            return -v
+    return 0.0  # still stuck together after 80 time units: no rebound
+
+
+@functools.lru_cache(maxsize=256)
+def hertz_beta_for(e: float, tension: bool = False) -> float:
+    """The damping beta (as in hertz_restitution) that gives restitution e."""
+    if e >= 1.0:
+        return 0.0
+    lo, hi = 0.0, 1.0
+    while hertz_restitution(hi, tension) > e:
+        hi *= 2.0
+        if hi > 1e3:
+            raise ValueError(f"restitution {e} is out of reach of damped Hertz contacts")
+    for _ in range(48):
+        mid = 0.5 * (lo + hi)
+        if hertz_restitution(mid, tension) > e:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def damping_ratio(model: str, e: float) -> float:
+    """The normal damping ratio beta that gives restitution e with no tension, in LIGGGHTS'
+    convention: gamma_n = 2 beta sqrt(m* kn) (hooke), 2 sqrt(5/6) beta sqrt(Sn m*) (hertz).
+    Engines receive this number; each adapter maps it to its own keyword."""
+    if model == "hooke":
+        return linear_no_tension(e)["zeta"]
+    return hertz_beta_for(round(e, 12), False)
+
+
+def restitution_keyword_for(beta: float) -> float:
+    """The coefficientRestitution from which LIGGGHTS derives beta (it inverts
+    beta = -ln e / sqrt(ln^2 e + pi^2))."""
+    return 1.0 if beta <= 0 else linear_restitution_with_tension(beta)

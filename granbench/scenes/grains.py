@@ -67,6 +67,7 @@ class GrainParams:
         return {
             "model": self.model, "density": self.density_kg_m3, "young": self.young_pa,
             "poisson": self.poisson, "restitution": self.restitution, "friction": self.friction,
+            "damping_ratio": contact.damping_ratio(self.model, self.restitution),
             "rolling_friction": self.rolling_friction, "wall_young": self.young_pa,
             "wall_poisson": self.poisson, "hooke_kn": kn, "hooke_kn_wall": 2 * kn,
             "char_velocity": v_char, "gravity": GRAVITY, "dt": self.dt,

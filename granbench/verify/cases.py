@@ -94,7 +94,8 @@ def impact_expected(p: ImpactParams) -> dict[str, float]:
     if p.model == "hertz":
         return contact.hertz_impact(eff["r_eff"], eff["m_eff"], eff["e_eff"], eff["v_rel"])
     k = _kn_for(p, eff)
-    return {"contact_time": contact.linear_contact_time(k, eff["m_eff"], p.restitution)}
+    w0 = math.sqrt(k / eff["m_eff"])
+    return {"contact_time": contact.linear_no_tension(p.restitution)["contact_time_w0"] / w0}
 
 
 def _kn_for(p: ImpactParams, eff: dict[str, float]) -> float:
@@ -125,6 +126,7 @@ def impact_context(p: ImpactParams) -> dict[str, Any]:
         "case": "impact", "geometry": p.geometry, "model": p.model, "natoms": n,
         "radius": r, "density": p.density_kg_m3, "young": p.young_pa, "poisson": p.poisson,
         "restitution": p.restitution, "friction": p.friction, "rolling_friction": 0.0,
+        "damping_ratio": contact.damping_ratio(p.model, p.restitution),
         "wall_young": p.young_pa * p.wall_stiffness_ratio, "wall_poisson": p.poisson,
         "hooke_kn": _hooke_kn(r / 2, m / 2, pair_eff, v_char),
         "hooke_kn_wall": _hooke_kn(r, m, wall_eff, v_char),
@@ -155,6 +157,7 @@ def incline_context(p: InclineParams) -> dict[str, Any]:
         "case": "incline", "body": p.body, "model": p.model, "natoms": n,
         "radius": r, "density": rho, "young": p.young_pa, "poisson": p.poisson,
         "restitution": p.restitution, "friction": p.friction,
+        "damping_ratio": contact.damping_ratio(p.model, p.restitution),
         "rolling_friction": p.rolling_friction, "wall_young": wall_young,
         "wall_poisson": p.poisson,
         "hooke_kn": _hooke_kn(r / 2, m / 2, pair_eff, v_char),

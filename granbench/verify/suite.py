@@ -2,7 +2,7 @@
 
 Tolerances (relative unless stated):
 - elastic Hertz quantities (max overlap, max force, contact duration) and restitution: 1 %;
-- linear (hooke) contact duration: 1 %;
+- linear (hooke) contact duration with no tension (contact.linear_no_tension): 1 %;
 - oblique impact, gross-sliding branch (tan >= 1.2 x 3.5 mu (1+e)): 2 % on the tangential
   rebound and spin, because the tangential spring needs part of the contact to reach the
   Coulomb cap; below the sliding limit the spin must respect the Coulomb bound within 1 %;
@@ -89,8 +89,9 @@ def _items() -> list[Item]:
     items.append(Item("co2-hertz-wall", "impact", p2, _elastic(p2)))
     for model in ("hertz", "hooke"):
         for e in (0.2, 0.4, 0.6, 0.8, 1.0):
+            # strong damping needs fine steps: at dt = t_c/200 e=0.2 comes out 2 % low
             p = ImpactParams(geometry="wall", model=model, **GLASS, speed_m_s=1.0,
-                             restitution=e)
+                             restitution=e, timestep_fraction=0.0005)
             checks = [Check("restitution", _const(e), 0.01)]
             if model == "hooke":
                 checks.append(Check("contact_time", _const(impact_expected(p)["contact_time"]),
