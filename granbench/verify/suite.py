@@ -16,12 +16,15 @@ import math
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from granbench.engines.base import Engine
 from granbench.errors import GranbenchError
 from granbench.params import validate
 from granbench.pipeline import run_case
-from granbench.verify import measure
+from granbench.verify import measure, physics
 from granbench.verify.cases import (
     GRAVITY,
     ImpactParams,
@@ -61,7 +64,7 @@ class Check:
 class Item:
     name: str
     case: str
-    params: ImpactParams | InclineParams
+    params: Any
     checks: tuple[Check, ...]
 
 
@@ -137,6 +140,12 @@ def _items() -> list[Item]:
     s, c = sin_cos(25.0)
     items.append(Item("incline-pair-slides", "incline", InclineParams(body="pair", theta_deg=25.0),
                       (Check("acceleration", _const(GRAVITY * (s - 0.3 * c)), 0.02),)))
+    items.append(Item("gas-energy", "gas", physics.GasParams(),
+                      (Check("energy_drift", _const(0.0), 1e-4, kind="abs"),)))
+    col = physics.ColumnParams()
+    items.append(Item("column-static-overlaps", "column", col, tuple(
+        Check(f"overlap_{i}", _const(float(x)), 0.01)
+        for i, x in enumerate(physics.column_expected(col)))))
     return items
 
 
@@ -151,6 +160,12 @@ def measure_item(item: Item, tables: dict) -> dict[str, float]:
     df = tables["particles"]
     if item.case == "impact":
         return measure.impact_quantities(df, item.params.geometry)
+    if item.case == "gas":
+        energy = physics.gas_energy(df, item.params)
+        return {"energy_drift": float(np.abs(energy / energy.iloc[0] - 1.0).max())}
+    if item.case == "column":
+        return {f"overlap_{i}": float(x)
+                for i, x in enumerate(physics.column_overlaps(df))}
     m = measure.incline_motion(df)
     free = GRAVITY * math.sin(math.radians(item.params.theta_deg)) * m["duration"]
     m["final_speed_ratio"] = abs(m["final_speed"]) / free if free > 0 else abs(m["final_speed"])
@@ -166,15 +181,24 @@ def judge(check: Check, value: float, expected: float) -> tuple[float | None, bo
     return rel, rel is not None and rel <= check.tolerance
 
 
-def context_for(item: Item) -> dict:
+def context_for(item: Item) -> tuple[dict, dict]:
+    """The deck context and the input tables of an item."""
     p = validate(item.params)
-    return impact_context(p) if item.case == "impact" else incline_context(p)
+    if item.case == "impact":
+        return impact_context(p), {}
+    if item.case == "incline":
+        return incline_context(p), {}
+    if item.case == "gas":
+        grains = physics.gas_grains(p)
+        return physics.gas_context(p, grains), {"grains": grains}
+    return physics.column_context(p), {"grains": physics.column_grains(p)}
 
 
 def run_item(engine: Engine, item: Item, workdir: Path, timeout_s: float = 300.0) -> list[Row]:
     rundir = workdir / engine.name / item.name
-    result, tables = run_case(engine, item.case, context_for(item), rundir, timeout_s,
-                              params=asdict(item.params))
+    context, inputs = context_for(item)
+    result, tables = run_case(engine, item.case, context, rundir, timeout_s,
+                              params=asdict(item.params), inputs=inputs)
     rows: list[Row] = []
     measured: dict[str, float] = {}
     note = ""
