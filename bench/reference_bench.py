@@ -1,0 +1,263 @@
+"""Speed of the reference DEM on a settled 2D bed of disks, and LIGGGHTS on the same bed.
+
+The bed: N disks (r = 1 mm, thickness 2 mm, rho 2500) on a hexagonal lattice, 100 per row,
+touching, between a floor and two side walls, under gravity; Hertz-Mindlin (E 1e7 Pa,
+nu 0.25, e 0.5, mu 0.5), dt 1e-5 s (0.12 Rayleigh steps), skin 0.2 r. It settles for
+`--settle` steps, then `--steps` steps are timed (best of `--reps` repeats: the machine may
+be shared). Reported: particle-steps/s per N, neighbour builds, contacts, peak memory at the
+largest N (tracemalloc of the numpy arrays + the process's max RSS), a cProfile summary, and
+with LIGGGHTS installed the same bed in LIGGGHTS (`dimension 2`, `fix enforce2d`, lattice hex
++ create_atoms + set diameter/density), one core each, and the speed ratio.
+
+    python3 bench/reference_bench.py [--sizes 1000 2000 4000 8000] [--no-liggghts]
+Writes bench/results/reference.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import json
+import math
+import os
+import platform
+import pstats
+import re
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core, before numpy loads
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from granbench import contact  # noqa: E402
+from granbench.reference import particles  # noqa: E402
+from granbench.reference.contacts import ContactLaw, Material  # noqa: E402
+from granbench.reference.simulation import Simulation  # noqa: E402
+from granbench.reference.walls import PlaneWall  # noqa: E402
+
+R, THICK, RHO, E, NU, REST, MU, G, DT = 1e-3, 2e-3, 2500.0, 1e7, 0.25, 0.5, 0.5, 9.81, 1e-5
+COLS = 100
+SKIN = 0.2 * R
+
+
+def lattice(n: int) -> tuple[np.ndarray, float]:
+    """Hex lattice centres (2, n), 100 per row, touching; and the box width."""
+    d = 2 * R
+    i = np.arange(n)
+    row, col = i // COLS, i % COLS
+    x = (col + 0.5 + 0.5 * (row % 2)) * d
+    y = R + row * d * math.sqrt(3) / 2
+    return np.vstack([x, y]), (COLS + 0.5) * d
+
+
+def bed(n: int) -> Simulation:
+    x, width = lattice(n)
+    p = particles.disks(x, R, RHO, THICK)
+    mat = Material(E, NU)
+    law = ContactLaw.between("hertz", mat, mat, REST, MU)
+    walls = [PlaneWall(np.zeros(2), np.array([0.0, 1.0]), law),
+             PlaneWall(np.zeros(2), np.array([1.0, 0.0]), law),
+             PlaneWall(np.array([width, 0.0]), np.array([-1.0, 0.0]), law)]
+    return Simulation(p, law, DT, walls=walls, gravity=np.array([0.0, -G]), skin=SKIN)
+
+
+def time_reference(n: int, settle: int, steps: int, reps: int) -> dict:
+    sim = bed(n)
+    sim.run(settle, 0, 1000)
+    builds0 = sim.nl.builds
+    best = wall_best = math.inf
+    for _ in range(reps):  # CPU time: the machine may be shared; best of reps
+        t0, w0 = time.process_time(), time.perf_counter()
+        out = sim.run(steps, 0, 1000)
+        best = min(best, time.process_time() - t0)
+        wall_best = min(wall_best, time.perf_counter() - w0)
+        assert out.status == "ok", out.reason
+    return {"n": n, "steps": steps, "best_cpu_s": best, "best_wall_s": wall_best,
+            "particle_steps_per_s": n * steps / best,
+            "steps_per_s": steps / best, "neighbour_builds_per_1000_steps":
+            1000 * (sim.nl.builds - builds0) / (steps * reps), "contacts": sim.n_contacts(),
+            "candidate_pairs": int(sim.nl.pi.size), "kinetic_energy_J": sim.p.kinetic_energy()}
+
+
+def memory(n: int, steps: int = 50) -> dict:
+    tracemalloc.start()
+    sim = bed(n)
+    sim.run(steps, 0, 1000)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    del sim
+    return {"n": n, "tracemalloc_peak_MB": peak / 2**20,
+            "process_max_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def profile(n: int, settle: int, steps: int, top: int = 12) -> dict:
+    sim = bed(n)
+    sim.run(settle, 0, 1000)
+    pr = cProfile.Profile()
+    pr.enable()
+    sim.run(steps, 0, 1000)
+    pr.disable()
+    st = pstats.Stats(pr)
+    total = st.total_tt
+    rows = []
+    for (file, line, func), (_cc, nc, tt, ct, _callers) in st.stats.items():
+        rows.append({"function": f"{Path(file).name}:{line}({func})", "ncalls": nc,
+                     "tottime_s": tt, "cumtime_s": ct, "tottime_share": tt / total})
+    rows.sort(key=lambda r: -r["tottime_s"])
+    text = io.StringIO()
+    pstats.Stats(pr, stream=text).sort_stats("tottime").print_stats(top)
+    return {"n": n, "steps": steps, "total_s": total, "top": rows[:top],
+            "text": text.getvalue()}
+
+
+LIGGGHTS_DECK = """\
+# granbench bench: settled 2D bed of {n} disks (same as bench/reference_bench.py)
+atom_style granular
+atom_modify map array
+boundary f f p
+newton off
+communicate single vel yes
+units si
+dimension 2
+region box block 0 {width!r} 0 {height!r} -0.002 0.002 units box
+create_box 1 box
+neighbor {skin!r} bin
+neigh_modify delay 0 every 1 check yes
+fix m1 all property/global youngsModulus peratomtype {young!r}
+fix m2 all property/global poissonsRatio peratomtype {nu!r}
+fix m3 all property/global coefficientRestitution peratomtypepair 1 {e!r}
+fix m4 all property/global coefficientFriction peratomtypepair 1 {mu!r}
+pair_style gran model hertz tangential history
+pair_coeff * *
+timestep {dt!r}
+fix gravi all gravity {g!r} vector 0.0 -1.0 0.0
+fix wb all wall/gran model hertz tangential history primitive type 1 yplane 0.0
+fix wl all wall/gran model hertz tangential history primitive type 1 xplane 0.0
+fix wr all wall/gran model hertz tangential history primitive type 1 xplane {width!r}
+lattice hex {d!r} origin 0.5 {oy!r} 0.0
+region bed block {bed_x0!r} {bed_x!r} 0 {bed_y!r} -0.0005 0.0005 units box
+create_atoms 1 region bed
+set group all diameter {d!r} density {rho_l!r}
+fix integr all nve/sphere
+fix e2d all enforce2d
+thermo_style custom step atoms ke
+thermo 1000
+run {settle}
+run {steps}
+"""
+
+
+def time_liggghts(n: int, settle: int, steps: int, reps: int) -> dict | None:
+    exe = shutil.which("liggghts")
+    if exe is None:
+        return None
+    rows = n // COLS
+    _, width = lattice(n)
+    d = 2 * R
+    pitch = d * math.sqrt(3) / 2
+    # LIGGGHTS sizes a 2D atom as a sphere: density giving the disk's mass pi r^2 t rho
+    rho_l = RHO * math.pi * R**2 * THICK / (4 / 3 * math.pi * R**3)
+    deck = LIGGGHTS_DECK.format(
+        n=n, width=width, height=rows * pitch * 4 + 10 * R, skin=SKIN, young=E, nu=NU, e=REST,
+        mu=MU, dt=DT, g=G, d=d, oy=R / (d * math.sqrt(3)), bed_x0=0.25 * d, bed_x=(COLS + 0.25) * d,
+        bed_y=R + (rows - 0.5) * pitch, rho_l=rho_l, settle=settle, steps=steps)
+    best, cpu_best, atoms, loop_line = math.inf, math.inf, None, ""
+    for _ in range(reps):
+        c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        with tempfile.TemporaryDirectory() as tmp:
+            Path(tmp, "deck.in").write_text(deck)
+            p = subprocess.run([exe, "-in", "deck.in", "-log", "log.lammps", "-screen",
+                                "screen.txt"], cwd=tmp, capture_output=True, text=True,
+                               env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=1800)
+            log = Path(tmp, "log.lammps").read_text(errors="replace")
+        c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (c1.ru_utime + c1.ru_stime) - (c0.ru_utime + c0.ru_stime)  # settle + timed run
+        if p.returncode != 0:
+            return {"error": f"liggghts exit {p.returncode}", "log_tail": log[-2000:]}
+        loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with "
+                           r"(\d+) atoms", log)
+        t, _procs, nsteps, atoms = loops[-1]
+        assert int(nsteps) == steps
+        if float(t) < best:
+            best, loop_line = float(t), " ".join(loops[-1])
+        cpu_best = min(cpu_best, cpu)
+    atoms = int(atoms)
+    # the timed run's loop time (wall) of the best repeat; the whole process's CPU time
+    # includes setup and the settling run, so it only bounds the load-free loop time
+    return {"n": atoms, "steps": steps, "best_loop_wall_s": best, "particle_steps_per_s":
+            atoms * steps / best, "process_cpu_s_incl_settle": cpu_best,
+            "particle_steps_per_cpu_s_incl_settle": atoms * (settle + steps) / cpu_best,
+            "loop": loop_line,
+            "procs": 1, "density_used": rho_l}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 2000, 4000, 8000])
+    ap.add_argument("--settle", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=500)
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--liggghts-steps", type=int, default=5000)
+    ap.add_argument("--no-liggghts", action="store_true")
+    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "reference.json")
+    args = ap.parse_args()
+    dt_r = contact.rayleigh_time_step(R, RHO, E, NU)
+    res: dict = {"bed": {"radius_m": R, "thickness_m": THICK, "density": RHO, "young": E,
+                         "poisson": NU, "restitution": REST, "friction": MU, "dt": DT,
+                         "dt_over_rayleigh": DT / dt_r, "per_row": COLS, "skin_m": SKIN,
+                         "settle_steps": args.settle, "model": "hertz"},
+                 "machine": {"python": platform.python_version(), "numpy": np.__version__,
+                             "cpu_count": os.cpu_count(), "load_avg_start": os.getloadavg()}}
+    res["reference"] = []
+    for n in args.sizes:
+        r = time_reference(n, args.settle, args.steps, args.reps)
+        print(f"reference N={n}: {r['particle_steps_per_s']:.3g} particle-steps/s "
+              f"({r['contacts']} contacts, {r['neighbour_builds_per_1000_steps']:.2f} "
+              "builds/1000 steps)", flush=True)
+        res["reference"].append(r)
+    res["memory"] = memory(max(args.sizes))
+    print(f"memory N={res['memory']['n']}: tracemalloc peak "
+          f"{res['memory']['tracemalloc_peak_MB']:.1f} MB, max RSS "
+          f"{res['memory']['process_max_rss_MB']:.0f} MB", flush=True)
+    prof = profile(4000 if 4000 in args.sizes else args.sizes[0], args.settle, args.steps)
+    print(prof.pop("text"))
+    res["profile"] = prof
+    if not args.no_liggghts:
+        n_l = 4000 if 4000 in args.sizes else args.sizes[0]
+        lg = time_liggghts(n_l, args.settle, args.liggghts_steps, max(1, args.reps - 1))
+        res["liggghts"] = lg
+        if lg and "particle_steps_per_s" in lg:
+            ref = next(r for r in res["reference"] if r["n"] == n_l)
+            res["ratio_reference_to_liggghts"] = (ref["particle_steps_per_s"]
+                                                  / lg["particle_steps_per_s"])
+            # on a shared machine the loop's wall time overstates LIGGGHTS' cost; the CPU
+            # time (whole process, settle included) gives the load-free comparison
+            res["ratio_reference_to_liggghts_cpu"] = (ref["particle_steps_per_s"] / lg[
+                "particle_steps_per_cpu_s_incl_settle"])
+            print(f"liggghts N={lg['n']}: {lg['particle_steps_per_s']:.3g} particle-steps/s "
+                  f"(loop wall), {lg['particle_steps_per_cpu_s_incl_settle']:.3g} per CPU s; "
+                  f"reference/liggghts = {res['ratio_reference_to_liggghts']:.2f} (wall), "
+                  f"{res['ratio_reference_to_liggghts_cpu']:.2f} (CPU)")
+        else:
+            print(f"liggghts: {lg}")
+    res["machine"]["load_avg_end"] = os.getloadavg()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(res, indent=1))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

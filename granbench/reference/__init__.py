@@ -1,0 +1,18 @@
+"""A small pure-numpy DEM: the reference engine granbench cross-checks LIGGGHTS and YADE against.
+
+Modules, one job each:
+  particles   particle state (3D spheres or 2D disks), masses and inertias
+  contacts    contact laws (Hooke, Hertz-Mindlin as LIGGGHTS writes them, epsd2 rolling)
+  vec         component-major vector helpers shared by 2D and 3D
+  neighbours  cell-list neighbour search with a skin, periodic axes, history transfer
+  walls       plane walls with their own material
+  rigid       rigid bodies made of several spheres
+  integrate   velocity Verlet (the scheme of LIGGGHTS nve/sphere)
+  simulation  the time loop, stability checks and frame recording
+  timestep    Rayleigh / contact-time critical step and the refusal of a too-large dt
+  cases       the verification cases `impact` and `incline` from an engine-contract context
+  output      frames -> the contract's particle table
+
+Arrays are component-major, shape (dim, N): x[0] is contiguous, which keeps the per-contact
+gathers and np.bincount scatters fast. In 2D the angular velocity has one component (z).
+"""

@@ -1,0 +1,183 @@
+"""Reference DEM: binary impacts against analytic Hertz / linear spring-dashpot answers
+(Chung & Ooi 2011 tests 1-4)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from granbench import contact
+from granbench.reference import cases
+from granbench.reference.contacts import SQRT_5_6, beta_of
+
+
+def impact_ctx(geometry="pair", model="hertz", radius=0.01, young=4.8e10, poisson=0.2,
+               density=2800.0, speed=10.0, tangential_speed=0.0, restitution=1.0, friction=0.0,
+               wall_young=None, steps_per_contact=400, hooke_kn=0.0):
+    m = contact.sphere_mass(radius, density)
+    wall_young = young * 1e6 if wall_young is None else wall_young
+    if geometry == "pair":
+        r_eff, m_eff, v_rel = radius / 2, m / 2, 2 * speed
+        e_eff = contact.effective_modulus(young, poisson)
+    else:
+        r_eff, m_eff, v_rel = radius, m, speed
+        e_eff = contact.effective_modulus(young, poisson, wall_young, poisson)
+    if model == "hertz":
+        t_c = contact.hertz_impact(r_eff, m_eff, e_eff, v_rel)["contact_time"]
+    else:
+        t_c = contact.linear_contact_time(hooke_kn, m_eff, restitution)
+    dt = t_c / steps_per_contact
+    gap = 0.02 * v_rel * t_c
+    steps = int((gap / v_rel + 1.6 * t_c) / dt)
+    span = 1.0
+    return {
+        "case": "impact", "geometry": geometry, "model": model, "natoms": 2 if geometry ==
+        "pair" else 1, "radius": radius, "density": density, "young": young,
+        "poisson": poisson, "restitution": restitution, "friction": friction,
+        "rolling_friction": 0.0, "wall_young": wall_young, "wall_poisson": poisson,
+        "hooke_kn": hooke_kn, "hooke_kn_wall": hooke_kn, "char_velocity": v_rel,
+        "gravity": 0.0, "theta_deg": 0.0, "speed": speed,
+        "tangential_speed": tangential_speed, "gap": gap, "dt": dt, "steps": steps,
+        "dump_every": 1, "check_every": 50, "ke_max": 1.1 * m * (speed**2 +
+                                                                  tangential_speed**2) + 1e-30,
+        "box_lo": [-span] * 3, "box_hi": [span] * 3, "seed": 10007,
+    }, {"r_eff": r_eff, "m_eff": m_eff, "e_eff": e_eff, "v_rel": v_rel, "t_c": t_c}
+
+
+def crossing_times(t: np.ndarray, dn: np.ndarray) -> float:
+    """Duration of dn > 0, both ends interpolated linearly."""
+    on = np.flatnonzero(dn > 0)
+    a, b = on[0], on[-1]
+    t0 = t[a - 1] + (t[a] - t[a - 1]) * (-dn[a - 1]) / (dn[a] - dn[a - 1])
+    t1 = t[b] + (t[b + 1] - t[b]) * dn[b] / (dn[b] - dn[b + 1])
+    return t1 - t0
+
+
+def run_impact(ctx):
+    setup = cases.build(ctx)
+    out = setup.sim.run(setup.steps, setup.dump_every, setup.check_every)
+    assert out.status == "ok", out.reason
+    fr = setup.sim.frames
+    t = np.array([f["time"] for f in fr])
+    r = ctx["radius"]
+    if ctx["geometry"] == "pair":
+        dn = np.array([2 * r - (f["x"][0, 1] - f["x"][0, 0]) for f in fr])
+        force = np.array([abs(f["f"][0, 0]) for f in fr])
+        v_out = fr[-1]["v"][0, 1] - fr[-1]["v"][0, 0]
+    else:
+        dn = np.array([r - f["x"][2, 0] for f in fr])
+        force = np.array([abs(f["f"][2, 0]) for f in fr])
+        v_out = fr[-1]["v"][2, 0]
+    assert dn[-1] < 0, "contact not over at the end of the run"
+    return {"delta_max": dn.max(), "force_max": force.max(), "contact_time":
+            crossing_times(t, dn), "e": v_out / ctx["speed"] / (2 if ctx["geometry"] ==
+                                                                 "pair" else 1),
+            "frames": fr}
+
+
+def test_chung_ooi_1_pair():
+    ctx, eff = impact_ctx("pair")
+    got = run_impact(ctx)
+    want = contact.hertz_impact(eff["r_eff"], eff["m_eff"], eff["e_eff"], eff["v_rel"])
+    for k in ("delta_max", "force_max", "contact_time"):
+        assert got[k] == pytest.approx(want[k], rel=0.01), k
+    # the paper's anchors
+    assert got["delta_max"] == pytest.approx(274e-6, rel=0.01)
+    assert got["force_max"] == pytest.approx(10.7e3, rel=0.01)
+    assert got["contact_time"] == pytest.approx(40.3e-6, rel=0.01)
+    assert got["e"] == pytest.approx(1.0, abs=1e-3)
+
+
+def test_chung_ooi_2_wall():
+    ctx, eff = impact_ctx("wall", radius=0.1, young=7.0e10, poisson=0.3, density=2699.0,
+                          speed=0.2)
+    got = run_impact(ctx)
+    want = contact.hertz_impact(eff["r_eff"], eff["m_eff"], eff["e_eff"], eff["v_rel"])
+    for k in ("delta_max", "force_max", "contact_time"):
+        assert got[k] == pytest.approx(want[k], rel=0.01), k
+    assert got["delta_max"] == pytest.approx(49.7e-6, rel=0.01)
+    assert got["force_max"] == pytest.approx(11.4e3, rel=0.01)
+    assert got["contact_time"] == pytest.approx(0.73e-3, rel=0.01)
+
+
+@pytest.mark.parametrize("e_in", [0.2, 0.4, 0.6, 0.8, 1.0])
+def test_hooke_restitution(e_in):
+    m = contact.sphere_mass(0.01, 2800.0)
+    ctx, eff = impact_ctx("pair", model="hooke", restitution=e_in, hooke_kn=1e7,
+                          steps_per_contact=200)
+    got = run_impact(ctx)
+    assert got["e"] == pytest.approx(e_in, rel=0.01)
+    t_c = contact.linear_contact_time(1e7, m / 2, e_in)
+    assert got["contact_time"] == pytest.approx(t_c, rel=0.01)
+
+
+def hertz_ode_restitution(e_in: float, r_eff: float, m_eff: float, e_star: float,
+                          v0: float, n: int = 20000) -> float:
+    """Independent RK4 integration of m* x'' = -(4/3 E* sqrt(R* x) x + g_n(x) x') with the
+    LIGGGHTS damping g_n = -2 sqrt(5/6) beta sqrt(2 E* sqrt(R* x) m*), x = overlap."""
+    beta = beta_of(e_in)
+
+    def acc(x: float, u: float) -> float:
+        if x <= 0.0:
+            return 0.0
+        s = math.sqrt(r_eff * x)
+        gn = -2.0 * SQRT_5_6 * beta * math.sqrt(2.0 * e_star * s * m_eff)
+        return -(4.0 / 3.0 * e_star * s * x + gn * u) / m_eff
+
+    t_c = contact.hertz_impact(r_eff, m_eff, e_star, v0)["contact_time"]
+    h = 2.0 * t_c / n
+    x, u = 0.0, v0
+    for _ in range(n):
+        k1x, k1u = u, acc(x, u)
+        k2x, k2u = u + 0.5 * h * k1u, acc(x + 0.5 * h * k1x, u + 0.5 * h * k1u)
+        k3x, k3u = u + 0.5 * h * k2u, acc(x + 0.5 * h * k2x, u + 0.5 * h * k2u)
+        k4x, k4u = u + h * k3u, acc(x + h * k3x, u + h * k3u)
+        x += h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
+        u += h / 6 * (k1u + 2 * k2u + 2 * k3u + k4u)
+        if x < 0.0:
+            return -u / v0
+    raise AssertionError("ODE contact did not end")
+
+
+HERTZ_E: dict[float, tuple[float, float]] = {}
+
+
+@pytest.mark.parametrize("e_in", [0.2, 0.5, 0.8, 1.0])
+def test_hertz_restitution_matches_ode(e_in):
+    ctx, eff = impact_ctx("pair", restitution=e_in, steps_per_contact=300)
+    got = run_impact(ctx)["e"]
+    ode = hertz_ode_restitution(e_in, eff["r_eff"], eff["m_eff"], eff["e_eff"], eff["v_rel"])
+    HERTZ_E[e_in] = (got, ode)
+    print(f"hertz e_in {e_in}: reference e_out {got:.5f}, ODE {ode:.5f}")
+    assert got == pytest.approx(ode, rel=0.005)
+    # LIGGGHTS' damping gives nearly, not exactly, e_out = e_in for Hertz
+    assert got == pytest.approx(e_in, rel=0.05)
+
+
+@pytest.mark.parametrize("e_in", [1.0, 0.8])
+def test_oblique_sliding_branch(e_in):
+    mu, tan_in = 0.1, 1.0
+    speed = 1.0
+    ctx, _ = impact_ctx("wall", speed=speed, tangential_speed=tan_in * speed, friction=mu,
+                        restitution=e_in, steps_per_contact=300)
+    want = contact.oblique_impact_walton(tan_in, mu, e_in)
+    assert want["sliding"]
+    setup = cases.build(ctx)
+    assert setup.sim.run(setup.steps, 0, 50).status == "ok"
+    p = setup.sim.p
+    e_out = p.v[2, 0] / speed
+    vt = p.v[0, 0] / speed
+    wr = p.w[1, 0] * ctx["radius"] / speed
+    print(f"oblique e_in {e_in}: e_out {e_out:.4f} vt/vn {vt:.4f} (rigid {want['vt_out']:.4f})"
+          f" wR/vn {wr:.4f} (rigid {want['omega_r']:.4f})")
+    # the tangential impulse J spins the sphere: w R = 5/2 J/m (lever r - dn/2 ~ r)
+    assert wr == pytest.approx(2.5 * (tan_in - vt), rel=0.002)
+    # J = mu * integral |Fn| dt; with damping Fn turns slightly attractive at the end of the
+    # contact (LIGGGHTS' limitForce off) and |Fn| counts that too: a loose bound for e < 1
+    tol = 0.005 if e_in == 1.0 else 0.03
+    assert vt == pytest.approx(tan_in - mu * (1 + e_out), rel=tol)
+    assert wr == pytest.approx(2.5 * mu * (1 + e_out), rel=tol)
+    assert vt == pytest.approx(want["vt_out"], rel=tol)
+    assert wr == pytest.approx(want["omega_r"], rel=tol)
