@@ -7,7 +7,7 @@ import importlib
 from granbench.engines.base import Engine
 from granbench.errors import InputError
 
-ENGINES = ("liggghts", "yade")
+ENGINES = ("liggghts", "yade", "reference")
 
 
 def get_engine(name: str) -> Engine:
