@@ -13,11 +13,11 @@ import sys
 import tempfile
 from pathlib import Path
 
-from granbench import __version__
+from granbench import __version__, catalog
 from granbench.engines import ENGINES, get_engine
 from granbench.errors import GranbenchError, InputError
-from granbench.params import parse_set_options, validate, with_overrides
-from granbench.verify import cases, suite
+from granbench.params import parse_set_options
+from granbench.verify import suite
 
 
 class _Parser(argparse.ArgumentParser):
@@ -36,12 +36,22 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--engine", action="append", choices=ENGINES,
                    help="check only this engine (repeatable)")
 
-    r = sub.add_parser("render", help="write a case's deck without running it")
-    r.add_argument("case", help=f"one of {', '.join(cases.case_names())}")
+    r = sub.add_parser("render", help="write a case's or scene's deck without running it")
+    r.add_argument("case", help=f"one of {', '.join(catalog.CATALOG)}")
     r.add_argument("--engine", required=True, help=f"one of {', '.join(ENGINES)}")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a parameter (repeatable); see `granbench params CASE`")
     r.add_argument("-o", "--out", required=True, type=Path, help="output directory")
+
+    rs = sub.add_parser("run-scene", help="run one scene once and write its result table")
+    rs.add_argument("scene", help="one of " + ", ".join(
+        n for n, e in catalog.CATALOG.items() if e.kind == "scene"))
+    rs.add_argument("--engine", required=True, help=f"one of {', '.join(ENGINES)}")
+    rs.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a parameter (repeatable); see `granbench params SCENE`")
+    rs.add_argument("--seed", type=int, help="packing number (same as --set seed=N)")
+    rs.add_argument("--timeout", type=float, default=3600.0, help="wall-clock limit per run [s]")
+    rs.add_argument("-o", "--out", required=True, type=Path, help="output directory")
 
     pa = sub.add_parser("params", help="list a case's parameters, units and allowed ranges")
     pa.add_argument("case")
@@ -54,12 +64,6 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--json", type=Path, help="write the rows as JSON")
     v.add_argument("--workdir", type=Path, help="keep run directories here")
     return p
-
-
-def _params_for(case: str, sets: list[str] | None):
-    params_type, context_fn = cases.get_case(case)
-    params = with_overrides(validate(params_type()), parse_set_options(sets))
-    return params, context_fn
 
 
 def cmd_doctor(args) -> int:
@@ -82,18 +86,43 @@ def cmd_doctor(args) -> int:
 
 
 def cmd_render(args) -> int:
-    params, context_fn = _params_for(args.case, args.set)
+    params = catalog.params_for(args.case, parse_set_options(args.set))
     eng = get_engine(args.engine)
-    deck = eng.render(args.case, context_fn(params), args.out)
-    print(deck)
+    context, inputs = catalog.entry(args.case).build(params)
+    eng.write_inputs(_mkdir(args.out), inputs)
+    print(eng.render(args.case, context, args.out))
     return 0
+
+
+def _mkdir(path: Path) -> Path:
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def cmd_run_scene(args) -> int:
+    from granbench.scenes.run import run_scene, write_result
+
+    if catalog.entry(args.scene).kind != "scene":
+        raise InputError("SCENE", f"{args.scene!r} is a verification case; scenes: " + ", ".join(
+            n for n, e in catalog.CATALOG.items() if e.kind == "scene"))
+    overrides = parse_set_options(args.set)
+    if args.seed is not None:
+        overrides["seed"] = str(args.seed)
+    params = catalog.params_for(args.scene, overrides)
+    eng = get_engine(args.engine)
+    result = run_scene(args.scene, eng, params, _mkdir(args.out), args.timeout)
+    path = write_result(result, args.out)
+    for key, value in result.summary.items():
+        print(f"{key:20s} {value}")
+    print(f"{'status':20s} {result.run.status.value} ({result.run.message})")
+    print(f"{'result':20s} {path}")
+    return 0 if result.run.ok else 1
 
 
 def cmd_params(args) -> int:
     from granbench.params import allowed, fields_of
 
-    params_type, _ = cases.get_case(args.case)
-    validate(params_type())
+    params_type = catalog.entry(args.case).params_type
     for name, f in fields_of(params_type).items():
         print(f"{name:24s} default {f.default!r:12}  {allowed(f)}  -- {f.metadata['doc']}")
     return 0
@@ -133,7 +162,7 @@ def cmd_verify(args) -> int:
 
 
 COMMANDS = {"doctor": cmd_doctor, "render": cmd_render, "params": cmd_params,
-            "verify": cmd_verify}
+            "verify": cmd_verify, "run-scene": cmd_run_scene}
 
 
 def main(argv: list[str] | None = None) -> int:

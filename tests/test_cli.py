@@ -22,7 +22,7 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
 @pytest.mark.parametrize(
     "args, words",
     [
-        (["render", "nocase", "--engine", "liggghts", "-o", "x"], ["CASE", "impact, incline"]),
+        (["render", "nocase", "--engine", "liggghts", "-o", "x"], ["CASE", "impact, incline, gas"]),
         (["render", "impact", "--engine", "abaqus", "-o", "x"], ["--engine", "liggghts, yade"]),
         (["render", "impact", "--engine", "yade", "--set", "radius_m=-1", "-o", "x"],
          ["radius_m", "out of range"]),

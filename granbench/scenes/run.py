@@ -18,14 +18,10 @@ from typing import Any
 import pandas as pd
 
 from granbench.engines.base import Engine
-from granbench.errors import InputError
-from granbench.params import validate, with_overrides
 from granbench.pipeline import run_case
 from granbench.runner import RunResult, RunStatus
 from granbench.scenes import bed as bed_scene
 from granbench.scenes import tilt as tilt_scene
-
-SCENES = {"bed": bed_scene.BedParams, "tilt": tilt_scene.TiltParams}
 
 
 @dataclass
@@ -34,12 +30,6 @@ class SceneResult:
     run: RunResult
     summary: dict[str, Any] = field(default_factory=dict)
     tables: dict[str, pd.DataFrame] = field(default_factory=dict)
-
-
-def scene_params(scene: str, overrides: dict[str, str]):
-    if scene not in SCENES:
-        raise InputError("SCENE", f"unknown scene {scene!r}; allowed: {', '.join(SCENES)}")
-    return with_overrides(validate(SCENES[scene]()), overrides)
 
 
 def cache_dir() -> Path:
@@ -106,3 +96,18 @@ def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float
     summary = {"theta_a_deg": theta_a, "bed_reused": prepared.summary["reused"],
                "packing_fraction": prepared.summary["packing_fraction"]}
     return SceneResult("tilt", run, summary, {"series": series})
+
+
+def write_result(result: SceneResult, outdir: Path) -> Path:
+    """result.json (summary, status, engine and version) and one CSV per table in outdir."""
+    outdir.mkdir(parents=True, exist_ok=True)
+    for name, table in result.tables.items():
+        table.to_csv(outdir / f"{name}.csv", index=False)
+    r = result.run
+    doc = {"scene": result.scene, "summary": result.summary, "status": r.status.value,
+           "message": r.message, "engine": r.engine, "engine_version": r.engine_version,
+           "wall_s": r.wall_s, "rundir": r.rundir, "log_tail": r.log_tail,
+           "tables": sorted(result.tables)}
+    path = outdir / "result.json"
+    path.write_text(json.dumps(doc, indent=2, default=str))
+    return path

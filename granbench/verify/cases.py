@@ -170,19 +170,3 @@ def incline_context(p: InclineParams) -> dict[str, Any]:
         "box_lo": [-run, -10 * r - run, -r], "box_hi": [run, 10 * r + run, 10 * r + run],
         "seed": SEED,
     }
-
-
-CASES = {
-    "impact": (ImpactParams, impact_context),
-    "incline": (InclineParams, incline_context),
-}
-
-
-def case_names() -> tuple[str, ...]:
-    return tuple(CASES)
-
-
-def get_case(name: str):
-    if name not in CASES:
-        raise InputError("CASE", f"unknown case {name!r}; allowed: {', '.join(CASES)}")
-    return CASES[name]
