@@ -20,7 +20,7 @@ import signal
 import subprocess
 import time
 from dataclasses import asdict, dataclass, field
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 
 from granbench import errors
@@ -28,7 +28,7 @@ from granbench import errors
 STATUS_MARKER = "GRANBENCH_STATUS"
 
 
-class RunStatus(str, Enum):
+class RunStatus(StrEnum):
     OK = "ok"
     DECK_ERROR = "deck_error"
     ENGINE_CRASH = "engine_crash"

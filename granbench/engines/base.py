@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import tomllib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import cached_property
@@ -22,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-import tomllib
 
 from granbench.render import write_deck
 from granbench.resources import descriptors_dir
