@@ -14,7 +14,7 @@ import pandas as pd
 
 from granbench.errors import InputError
 from granbench.params import validate, with_overrides
-from granbench.scenes import bed, tilt
+from granbench.scenes import bed, slider, tilt
 from granbench.verify import cases, physics
 
 Built = tuple[dict[str, Any], dict[str, pd.DataFrame]]
@@ -40,6 +40,13 @@ def _tilt(p: tilt.TiltParams) -> Built:
     return tilt.tilt_context(p, grains), {"grains": grains}
 
 
+def _slider(p: slider.SliderParams) -> Built:
+    grains = bed.initial_grains(p)
+    surface = p.depth_d * p.diameter_m
+    return slider.slider_context(p, grains, surface), {"grains": grains,
+                                                        "slider": slider.slider_spheres(p)}
+
+
 def _gas(p: physics.GasParams) -> Built:
     grains = physics.gas_grains(p)
     return physics.gas_context(p, grains), {"grains": grains}
@@ -56,6 +63,8 @@ CATALOG: dict[str, Entry] = {e.name: e for e in (
           "spheres resting in a column on a wall"),
     Entry("bed", "scene", bed.BedParams, _bed, "pour, settle and level a bed"),
     Entry("tilt", "scene", tilt.TiltParams, _tilt, "tilt a prepared bed to its avalanche"),
+    Entry("slider", "scene", slider.SliderParams, _slider,
+          "deposit a slider on a bed tilted at theta_a - Delta-theta"),
 )}
 
 

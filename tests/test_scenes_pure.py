@@ -72,3 +72,31 @@ def test_bad_scene_input():
         with_overrides(TiltParams(), {"theta_start_deg": "30", "theta_max_deg": "20"})
     with pytest.raises(InputError, match="lateral: 'open' is not allowed; one of periodic, walls"):
         with_overrides(BedParams(), {"lateral": "open"})
+
+
+def test_slider_mass_from_p_star_and_area():
+    from granbench.scenes.slider import SliderParams, slider_spheres
+
+    p = validate(SliderParams(p_star=0.6, sigma_star=30.0, diameter_m=2.2e-3))
+    sigma = 30.0 * 2.2e-3**2
+    # P* = M g / (Sigma rho g d)
+    assert p.mass_kg * 9.81 / (sigma * 2500.0 * 9.81 * 2.2e-3) == pytest.approx(0.6)
+    plate = slider_spheres(p)
+    span = plate.x.max() - plate.x.min() + 2 * plate.radius.iloc[0]
+    assert span == pytest.approx(p.side_m, rel=0.1)
+
+
+@pytest.mark.parametrize("over, words", [
+    ({"sigma_star": "60"}, "sigma_star: a slider of Sigma* = 60 does not fit"),
+    ({"delta_theta_deg": "30"}, "delta_theta_deg: theta = theta_a - Delta-theta must stay"),
+    ({"delta_theta_deg": "-1"}, "delta_theta_deg: -1.0 is out of range"),
+    ({"p_star": "-2"}, "p_star: -2.0 is out of range"),
+    ({"theta_a_deg": "90"}, "theta_a_deg: 90.0 is out of range"),
+    ({"sigma_star": "2"}, "sigma_star: 2.0 is out of range"),
+])
+def test_slider_bad_input(over, words):
+    from granbench.scenes.slider import SliderParams
+
+    with pytest.raises(InputError) as info:
+        with_overrides(SliderParams(), over)
+    assert str(info.value).startswith(words)

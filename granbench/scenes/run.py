@@ -21,6 +21,7 @@ from granbench.engines.base import Engine
 from granbench.pipeline import run_case
 from granbench.runner import RunResult, RunStatus
 from granbench.scenes import bed as bed_scene
+from granbench.scenes import slider as slider_scene
 from granbench.scenes import tilt as tilt_scene
 
 
@@ -85,6 +86,8 @@ def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float
         return prepared
     bed = prepared.tables["bed"]
     surface = prepared.summary["surface_height_m"]
+    if scene == "slider":
+        return _run_slider(engine, p, bed, surface, prepared, outdir, timeout_s)
     grains = tilt_scene.mark_surface(bed, surface, p.diameter_m)
     ctx = tilt_scene.tilt_context(p, grains)
     run, tables = run_case(engine, "tilt", ctx, outdir / "tilt", timeout_s,
@@ -96,6 +99,20 @@ def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float
     summary = {"theta_a_deg": theta_a, "bed_reused": prepared.summary["reused"],
                "packing_fraction": prepared.summary["packing_fraction"]}
     return SceneResult("tilt", run, summary, {"series": series})
+
+
+def _run_slider(engine: Engine, p: slider_scene.SliderParams, bed: pd.DataFrame,
+                surface: float, prepared: SceneResult, outdir: Path, timeout_s: float
+                ) -> SceneResult:
+    ctx = slider_scene.slider_context(p, bed, surface)
+    inputs = {"grains": bed, "slider": slider_scene.slider_spheres(p)}
+    run, tables = run_case(engine, "slider", ctx, outdir / "slider", timeout_s,
+                           params=dataclasses.asdict(p), inputs=inputs)
+    if not run.ok:
+        return SceneResult("slider", run)
+    summary = slider_scene.slider_outcome(tables["series"], p, surface)
+    summary["bed_reused"] = prepared.summary["reused"]
+    return SceneResult("slider", run, summary, {"series": tables["series"]})
 
 
 def write_result(result: SceneResult, outdir: Path) -> Path:
