@@ -1,9 +1,9 @@
-# granbench: make setup | test | verify | lint
+# granbench: make setup | test | verify | bench | lint
 PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade
 
-.PHONY: setup engines install test unit verify lint clean
+.PHONY: setup engines install test unit verify lint bench clean
 
 setup: engines install
 
@@ -30,6 +30,10 @@ unit:
 
 verify:
 	$(PYTHON) -m granbench verify --json results/verify.json
+
+# Speed of the reference DEM against LIGGGHTS, side by side (writes bench/results/).
+bench:
+	$(PYTHON) bench/reference_bench.py
 
 lint:
 	$(PYTHON) -m ruff check granbench tests
