@@ -2,15 +2,21 @@
 
 The bed: N disks (r = 1 mm, thickness 2 mm, rho 2500) on a hexagonal lattice, 100 per row,
 touching, between a floor and two side walls, under gravity; Hertz-Mindlin (E 1e7 Pa,
-nu 0.25, e 0.5, mu 0.5), dt 1e-5 s (0.12 Rayleigh steps), skin 0.2 r. It settles for
-`--settle` steps, then `--steps` steps are timed (best of `--reps` repeats: the machine may
-be shared). Reported: particle-steps/s per N, neighbour builds, contacts, peak memory at the
-largest N (tracemalloc of the numpy arrays + the process's max RSS), a cProfile summary, and
-with LIGGGHTS installed the same bed in LIGGGHTS (`dimension 2`, `fix enforce2d`, lattice hex
-+ create_atoms + set diameter/density), one core each, and the speed ratio.
+nu 0.25, e 0.5 with no tension: damping_ratio from granbench.contact, LIGGGHTS
+`limitForce on` with the matching coefficientRestitution keyword, mu 0.5), dt 1e-5 s
+(0.12 Rayleigh steps), skin 0.2 r. It settles for `--settle` steps, then `--steps` steps are
+timed (best of `--reps` repeats: the machine may be shared). Reported: particle-steps/s per
+N, neighbour builds, contacts, peak memory at the largest N (tracemalloc of the numpy arrays
++ the process's max RSS), a cProfile summary, and with LIGGGHTS installed the same bed in
+LIGGGHTS (`dimension 2`, `fix enforce2d`, the identical positions through read_data), one
+core each, the same settle and timed steps, and the speed ratio. The LIGGGHTS run must keep
+all N atoms and the disks' mass (checked from its thermo output; the bench fails otherwise).
+LIGGGHTS gives a 2D atom the inertia of a sphere (2/5 m r^2, the reference 1/2 m r^2 of a
+disk): the rotations differ slightly, the cost per step does not.
 
     python3 bench/reference_bench.py [--sizes 1000 2000 4000 8000] [--no-liggghts]
-Writes bench/results/reference.json.
+    python3 bench/reference_bench.py --quick      # small N, a few seconds
+Writes bench/results/reference.json (--quick: bench/results/reference_quick.json).
 """
 
 from __future__ import annotations
@@ -48,6 +54,7 @@ from granbench.reference.simulation import Simulation  # noqa: E402
 from granbench.reference.walls import PlaneWall  # noqa: E402
 
 R, THICK, RHO, E, NU, REST, MU, G, DT = 1e-3, 2e-3, 2500.0, 1e7, 0.25, 0.5, 0.5, 9.81, 1e-5
+BETA = contact.damping_ratio("hertz", REST)  # no-tension damping giving exactly REST
 COLS = 100
 SKIN = 0.2 * R
 
@@ -66,7 +73,7 @@ def bed(n: int) -> Simulation:
     x, width = lattice(n)
     p = particles.disks(x, R, RHO, THICK)
     mat = Material(E, NU)
-    law = ContactLaw.between("hertz", mat, mat, REST, MU)
+    law = ContactLaw.between("hertz", mat, mat, BETA, MU)
     walls = [PlaneWall(np.zeros(2), np.array([0.0, 1.0]), law),
              PlaneWall(np.zeros(2), np.array([1.0, 0.0]), law),
              PlaneWall(np.array([width, 0.0]), np.array([-1.0, 0.0]), law)]
@@ -123,7 +130,7 @@ def profile(n: int, settle: int, steps: int, top: int = 12) -> dict:
 
 
 LIGGGHTS_DECK = """\
-# granbench bench: settled 2D bed of {n} disks (same as bench/reference_bench.py)
+# granbench bench: settled 2D bed of {n} disks (same positions as bench/reference_bench.py)
 atom_style granular
 atom_modify map array
 boundary f f p
@@ -131,76 +138,110 @@ newton off
 communicate single vel yes
 units si
 dimension 2
-region box block 0 {width!r} 0 {height!r} -0.002 0.002 units box
-create_box 1 box
+read_data bed.data
 neighbor {skin!r} bin
 neigh_modify delay 0 every 1 check yes
 fix m1 all property/global youngsModulus peratomtype {young!r}
 fix m2 all property/global poissonsRatio peratomtype {nu!r}
-fix m3 all property/global coefficientRestitution peratomtypepair 1 {e!r}
+fix m3 all property/global coefficientRestitution peratomtypepair 1 {e_keyword!r}
 fix m4 all property/global coefficientFriction peratomtypepair 1 {mu!r}
-pair_style gran model hertz tangential history
+pair_style gran model hertz tangential history limitForce on
 pair_coeff * *
 timestep {dt!r}
 fix gravi all gravity {g!r} vector 0.0 -1.0 0.0
-fix wb all wall/gran model hertz tangential history primitive type 1 yplane 0.0
-fix wl all wall/gran model hertz tangential history primitive type 1 xplane 0.0
-fix wr all wall/gran model hertz tangential history primitive type 1 xplane {width!r}
-lattice hex {d!r} origin 0.5 {oy!r} 0.0
-region bed block {bed_x0!r} {bed_x!r} 0 {bed_y!r} -0.0005 0.0005 units box
-create_atoms 1 region bed
-set group all diameter {d!r} density {rho_l!r}
+fix wb all wall/gran model hertz tangential history primitive type 1 yplane 0.0 limitForce on
+fix wl all wall/gran model hertz tangential history primitive type 1 xplane 0.0 limitForce on
+fix wr all wall/gran model hertz tangential history primitive type 1 xplane {width!r} limitForce on
 fix integr all nve/sphere
 fix e2d all enforce2d
-thermo_style custom step atoms ke
-thermo 1000
+variable mtot equal mass(all)
+thermo_style custom step atoms ke v_mtot
+thermo_modify lost error
+thermo {thermo}
 run {settle}
 run {steps}
 """
+
+
+def liggghts_data(n: int) -> tuple[str, float, float]:
+    """read_data text with the reference's lattice (the same bed, atom for atom), the wall
+    position and the disks' mass. In 2D LIGGGHTS takes the data file's density as an areal
+    density (mass = pi r^2 rho, measured: a create_atoms + set density bed got 375x the disk
+    mass), so rho_areal = rho t gives the reference disk's pi r^2 t rho."""
+    x, width = lattice(n)
+    d = 2 * R
+    height = float(x[1].max()) + 40 * d  # room above: nothing may leave the fixed box
+    rho_areal = RHO * THICK
+    lines = ["LIGGGHTS data file (granbench bench)", "", f"{n} atoms", "1 atom types", "",
+             f"{-d!r} {width + d!r} xlo xhi", f"{-d!r} {height!r} ylo yhi",
+             "-0.002 0.002 zlo zhi", "", "Atoms", ""]
+    lines += [f"{i + 1} 1 {d!r} {rho_areal!r} {float(x[0, i])!r} {float(x[1, i])!r} 0.0"
+              for i in range(n)]
+    return "\n".join(lines) + "\n", width, n * math.pi * R**2 * THICK * RHO
+
+
+class LiggghtsBedError(RuntimeError):
+    """The LIGGGHTS bed is not the reference's (atoms lost, wrong mass, failed run)."""
+
+
+def _thermo_rows(log: str) -> list[tuple[int, int, float]]:
+    """(step, atoms, total mass) from the thermo lines."""
+    rows = []
+    for m in re.finditer(r"^\s*(\d+)\s+(\d+)\s+(\S+)\s+(\S+)\s*$", log, re.M):
+        rows.append((int(m.group(1)), int(m.group(2)), float(m.group(4))))
+    return rows
 
 
 def time_liggghts(n: int, settle: int, steps: int, reps: int) -> dict | None:
     exe = shutil.which("liggghts")
     if exe is None:
         return None
-    rows = n // COLS
-    _, width = lattice(n)
-    d = 2 * R
-    pitch = d * math.sqrt(3) / 2
-    # LIGGGHTS sizes a 2D atom as a sphere: density giving the disk's mass pi r^2 t rho
-    rho_l = RHO * math.pi * R**2 * THICK / (4 / 3 * math.pi * R**3)
+    data, width, mass = liggghts_data(n)
     deck = LIGGGHTS_DECK.format(
-        n=n, width=width, height=rows * pitch * 4 + 10 * R, skin=SKIN, young=E, nu=NU, e=REST,
-        mu=MU, dt=DT, g=G, d=d, oy=R / (d * math.sqrt(3)), bed_x0=0.25 * d, bed_x=(COLS + 0.25) * d,
-        bed_y=R + (rows - 0.5) * pitch, rho_l=rho_l, settle=settle, steps=steps)
-    best, cpu_best, atoms, loop_line = math.inf, math.inf, None, ""
+        n=n, width=width, skin=SKIN, young=E, nu=NU, mu=MU, dt=DT, g=G,
+        e_keyword=contact.restitution_keyword_for(BETA), settle=settle, steps=steps,
+        thermo=max(1, min(1000, steps)))
+    best, cpu_best, loop_line = math.inf, math.inf, ""
     for _ in range(reps):
         c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         with tempfile.TemporaryDirectory() as tmp:
             Path(tmp, "deck.in").write_text(deck)
+            Path(tmp, "bed.data").write_text(data)
             p = subprocess.run([exe, "-in", "deck.in", "-log", "log.lammps", "-screen",
                                 "screen.txt"], cwd=tmp, capture_output=True, text=True,
                                env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=1800)
-            log = Path(tmp, "log.lammps").read_text(errors="replace")
+            log_path = Path(tmp, "log.lammps")
+            log = log_path.read_text(errors="replace") if log_path.exists() else ""
         c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpu = (c1.ru_utime + c1.ru_stime) - (c0.ru_utime + c0.ru_stime)  # settle + timed run
         if p.returncode != 0:
-            return {"error": f"liggghts exit {p.returncode}", "log_tail": log[-2000:]}
+            raise LiggghtsBedError(f"liggghts exit {p.returncode}: {log[-1500:]}")
         loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with "
                            r"(\d+) atoms", log)
-        t, _procs, nsteps, atoms = loops[-1]
-        assert int(nsteps) == steps
+        rows = _thermo_rows(log)
+        atoms = {a for _s, a, _m in rows} | {int(lp[3]) for lp in loops}
+        if len(loops) != 2 or atoms != {n}:
+            raise LiggghtsBedError(f"LIGGGHTS bed has atom counts {sorted(atoms)}, expected "
+                                   f"{n} throughout ({len(loops)} runs)")
+        masses = [m for _s, _a, m in rows]
+        if not masses or max(abs(m / mass - 1.0) for m in masses) > 1e-6:
+            raise LiggghtsBedError(f"LIGGGHTS total mass {masses[:1]} kg, the disks weigh "
+                                   f"{mass:.6g} kg")
+        t, _procs, nsteps, _atoms = loops[-1]
+        if int(nsteps) != steps:
+            raise LiggghtsBedError(f"timed run did {nsteps} steps, expected {steps}")
         if float(t) < best:
             best, loop_line = float(t), " ".join(loops[-1])
         cpu_best = min(cpu_best, cpu)
-    atoms = int(atoms)
     # the timed run's loop time (wall) of the best repeat; the whole process's CPU time
     # includes setup and the settling run, so it only bounds the load-free loop time
-    return {"n": atoms, "steps": steps, "best_loop_wall_s": best, "particle_steps_per_s":
-            atoms * steps / best, "process_cpu_s_incl_settle": cpu_best,
-            "particle_steps_per_cpu_s_incl_settle": atoms * (settle + steps) / cpu_best,
-            "loop": loop_line,
-            "procs": 1, "density_used": rho_l}
+    return {"n": n, "atoms_checked": True, "steps": steps, "settle_steps": settle,
+            "best_loop_wall_s": best, "particle_steps_per_s": n * steps / best,
+            "process_cpu_s_incl_settle": cpu_best,
+            "particle_steps_per_cpu_s_incl_settle": n * (settle + steps) / cpu_best,
+            "loop": loop_line, "procs": 1, "areal_density_used": RHO * THICK,
+            "coefficientRestitution_keyword": contact.restitution_keyword_for(BETA),
+            "limitForce": "on"}
 
 
 def main() -> int:
@@ -209,13 +250,20 @@ def main() -> int:
     ap.add_argument("--settle", type=int, default=2000)
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--reps", type=int, default=3)
-    ap.add_argument("--liggghts-steps", type=int, default=5000)
     ap.add_argument("--no-liggghts", action="store_true")
-    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "reference.json")
+    ap.add_argument("--quick", action="store_true",
+                    help="small N and few steps (a few seconds): a smoke run of the bench")
+    ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
+    if args.quick:
+        args.sizes, args.settle, args.steps, args.reps = [200, 400], 200, 100, 1
+    if args.out is None:
+        name = "reference_quick.json" if args.quick else "reference.json"
+        args.out = ROOT / "bench" / "results" / name
     dt_r = contact.rayleigh_time_step(R, RHO, E, NU)
     res: dict = {"bed": {"radius_m": R, "thickness_m": THICK, "density": RHO, "young": E,
-                         "poisson": NU, "restitution": REST, "friction": MU, "dt": DT,
+                         "poisson": NU, "restitution": REST, "damping_ratio": BETA,
+                         "no_tension": True, "friction": MU, "dt": DT,
                          "dt_over_rayleigh": DT / dt_r, "per_row": COLS, "skin_m": SKIN,
                          "settle_steps": args.settle, "model": "hertz"},
                  "machine": {"python": platform.python_version(), "numpy": np.__version__,
@@ -231,12 +279,17 @@ def main() -> int:
     print(f"memory N={res['memory']['n']}: tracemalloc peak "
           f"{res['memory']['tracemalloc_peak_MB']:.1f} MB, max RSS "
           f"{res['memory']['process_max_rss_MB']:.0f} MB", flush=True)
-    prof = profile(4000 if 4000 in args.sizes else args.sizes[0], args.settle, args.steps)
+    n_cmp = 4000 if 4000 in args.sizes else max(args.sizes)
+    prof = profile(n_cmp, args.settle, args.steps)
     print(prof.pop("text"))
     res["profile"] = prof
     if not args.no_liggghts:
-        n_l = 4000 if 4000 in args.sizes else args.sizes[0]
-        lg = time_liggghts(n_l, args.settle, args.liggghts_steps, max(1, args.reps - 1))
+        n_l = n_cmp
+        try:
+            lg = time_liggghts(n_l, args.settle, args.steps, max(1, args.reps - 1))
+        except LiggghtsBedError as exc:
+            print(f"LIGGGHTS side failed: {exc}", file=sys.stderr)
+            return 1
         res["liggghts"] = lg
         if lg and "particle_steps_per_s" in lg:
             ref = next(r for r in res["reference"] if r["n"] == n_l)

@@ -13,8 +13,10 @@ from typing import Any
 
 import pytest
 
+from granbench import contact
 from granbench.engines.base import Found
 from granbench.engines.liggghts import ENGINE, Liggghts
+from granbench.errors import InputError
 from granbench.pipeline import run_case
 from granbench.runner import RunStatus
 
@@ -39,6 +41,7 @@ def impact_context(**overrides: Any) -> dict[str, Any]:
         wall_young=E, wall_poisson=NU, hooke_kn=1e8, hooke_kn_wall=1e8, char_velocity=V,
         gravity=0.0, theta_deg=0.0, geometry="pair", gap=2e-5, speed=V, tangential_speed=0.0)
     ctx.update(overrides)
+    ctx.setdefault("damping_ratio", contact.damping_ratio(ctx["model"], ctx["restitution"]))
     return ctx
 
 
@@ -50,6 +53,7 @@ def incline_context(**overrides: Any) -> dict[str, Any]:
                          theta_deg=30.0, body="sphere", ke_max=1e-3,
                          box_lo=[-0.5, -0.5, -r], box_hi=[0.5, 0.5, 0.5])
     ctx.update(overrides)
+    ctx["damping_ratio"] = contact.damping_ratio(ctx["model"], ctx["restitution"])
     return ctx
 
 
@@ -176,3 +180,26 @@ def test_rigid_pair_slides_without_rolling(tmp_path: Path) -> None:
     late = t > 0.01
     slope = (p1.vx.to_numpy()[late][-1] - p1.vx.to_numpy()[late][0]) / (t[late][-1] - t[late][0])
     assert slope == pytest.approx(a, rel=1e-3)
+
+
+def test_damped_rebound_has_no_tension_and_the_contract_restitution(tmp_path: Path) -> None:
+    # LIGGGHTS' keyword is not e: it is the number whose beta is damping_ratio
+    ctx = impact_context(geometry="wall", natoms=1, restitution=0.5, steps=1000, dump_every=1,
+                         check_every=100, dt=T_C / 500, gap=0.0)
+    result, tables = run_case(ENGINE, "impact", ctx, tmp_path)
+    assert result.status is RunStatus.OK, result.message + "\n" + result.log_tail
+    deck = (tmp_path / "deck.in").read_text()
+    commands = [ln for ln in deck.splitlines() if not ln.startswith("#")]
+    assert sum(ln.endswith("limitForce on") for ln in commands) == 2  # pair style and wall
+    keyword = contact.restitution_keyword_for(ctx["damping_ratio"])
+    assert f"coefficientRestitution peratomtypepair 2 {keyword!r}" in deck
+    p = tables["particles"]
+    assert (p.fz >= 0).all()  # the wall never pulls
+    assert p.vz.iloc[-1] / V == pytest.approx(0.5, rel=0.01)
+
+
+def test_restitution_below_liggghts_floor_is_refused(tmp_path: Path) -> None:
+    # e = 0.2 with no tension needs coefficientRestitution 0.034; LIGGGHTS requires > 0.05
+    with pytest.raises(InputError, match=r"restitution: 0.2 is below .* \[0.21\d\d, 1\]"):
+        run_case(ENGINE, "impact", impact_context(restitution=0.2), tmp_path)
+    assert not (tmp_path / "deck.in").exists()

@@ -116,3 +116,36 @@ def test_thermo_block_cut_short_is_kept() -> None:
 
 def test_thermo_none() -> None:
     assert thermo_from_text("ERROR: Unknown command: foo\n").empty
+
+
+def test_series_header_names_columns_and_cut_row_is_dropped() -> None:
+    from granbench.parse.liggghts_log import series_from_text
+
+    df = series_from_text("# time ke\n0 0\n0.01 2.5e-06\n0.02 1e-0")
+    assert list(df.columns) == ["time", "ke"] and len(df) == 2 and df.ke.iloc[1] == 2.5e-6
+    with pytest.raises(ValueError, match="expected 2 numbers"):
+        series_from_text("# time ke\n0 0 1\n")
+    with pytest.raises(ValueError, match="header"):
+        series_from_text("0 0\n")
+
+
+def test_data_file_and_groups_from_grains_table(tmp_path) -> None:
+    import pandas as pd
+
+    from granbench.engines.liggghts import grain_groups, write_data_file
+
+    grains = pd.DataFrame({"id": [2, 1, 3], "x": [0.1, 0.2, 0.3], "y": 0.0, "z": 0.5,
+                           "radius": 0.01, "frozen": [0, 1, 0], "surface": [1, 0, 1],
+                           "vx": [1.0, 2.0, 3.0], "vy": 0.0, "vz": 0.0})
+    path = tmp_path / "g.data"
+    write_data_file(path, grains, 2500.0, [0.0, 0.0, -0.1], [1.0, 1.0, 1.0])
+    text = path.read_text()
+    assert "3 atoms" in text and "0.0 1.0 xlo xhi" in text and "-0.1 1.0 zlo zhi" in text
+    atoms = text.split("Atoms\n\n")[1].split("\n\n")[0].splitlines()
+    assert atoms[0] == "1 1 0.02 2500.0 0.2 0.0 0.5"  # sorted by id, diameter, density
+    vel = text.split("Velocities\n\n")[1].splitlines()
+    assert vel[0].startswith("1 0.0 0.0 0.0") and vel[1].startswith("2 1.0 ")  # frozen at rest
+    g = grain_groups(grains)
+    assert g["lig_frozen_ids"] == [[1]] and g["lig_surface_ids"] == [[2, 3]]
+    many = grain_groups(pd.DataFrame({"id": range(1, 101), "frozen": 1}))
+    assert [len(chunk) for chunk in many["lig_frozen_ids"]] == [40, 40, 20]

@@ -17,7 +17,8 @@ R, RHO, E, NU = 1e-3, 2500.0, 5e7, 0.25
 
 def incline_ctx(**over):
     ctx = {"case": "incline", "body": "pair", "model": "hertz", "natoms": 2, "radius": R,
-           "density": RHO, "young": E, "poisson": NU, "restitution": 0.5, "friction": 0.3,
+           "density": RHO, "young": E, "poisson": NU, "restitution": 0.5,
+           "damping_ratio": contact.damping_ratio("hertz", 0.5), "friction": 0.3,
            "rolling_friction": 0.0, "wall_young": E, "wall_poisson": NU, "hooke_kn": 200.0,
            "hooke_kn_wall": 400.0, "char_velocity": 1.0, "gravity": 9.81, "theta_deg": 30.0,
            "dt": 0.3 * contact.rayleigh_time_step(R, RHO, E, NU), "steps": 500,

@@ -1,5 +1,6 @@
 """Reference DEM: binary impacts against analytic Hertz / linear spring-dashpot answers
-(Chung & Ooi 2011 tests 1-4)."""
+(Chung & Ooi 2011 tests 1-4). Restitution is granbench's: the measured rebound ratio of a
+contact whose normal force never pulls, reached with the context's damping_ratio."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import pytest
 
 from granbench import contact
 from granbench.reference import cases
-from granbench.reference.contacts import SQRT_5_6, beta_of
+from granbench.reference.contacts import SQRT_5_6
 
 
 def impact_ctx(geometry="pair", model="hertz", radius=0.01, young=4.8e10, poisson=0.2,
@@ -27,7 +28,8 @@ def impact_ctx(geometry="pair", model="hertz", radius=0.01, young=4.8e10, poisso
     if model == "hertz":
         t_c = contact.hertz_impact(r_eff, m_eff, e_eff, v_rel)["contact_time"]
     else:
-        t_c = contact.linear_contact_time(hooke_kn, m_eff, restitution)
+        t_c = contact.linear_no_tension(restitution)["contact_time_w0"] / math.sqrt(
+            hooke_kn / m_eff)
     dt = t_c / steps_per_contact
     gap = 0.02 * v_rel * t_c
     steps = int((gap / v_rel + 1.6 * t_c) / dt)
@@ -36,6 +38,7 @@ def impact_ctx(geometry="pair", model="hertz", radius=0.01, young=4.8e10, poisso
         "case": "impact", "geometry": geometry, "model": model, "natoms": 2 if geometry ==
         "pair" else 1, "radius": radius, "density": density, "young": young,
         "poisson": poisson, "restitution": restitution, "friction": friction,
+        "damping_ratio": contact.damping_ratio(model, restitution),
         "rolling_friction": 0.0, "wall_young": wall_young, "wall_poisson": poisson,
         "hooke_kn": hooke_kn, "hooke_kn_wall": hooke_kn, "char_velocity": v_rel,
         "gravity": 0.0, "theta_deg": 0.0, "speed": speed,
@@ -103,28 +106,32 @@ def test_chung_ooi_2_wall():
 
 
 @pytest.mark.parametrize("e_in", [0.2, 0.4, 0.6, 0.8, 1.0])
-def test_hooke_restitution(e_in):
+def test_hooke_restitution_and_contact_time(e_in):
+    """No tension: the rebound ratio is e_in and the overlap lasts
+    linear_no_tension(e)['contact_time_w0'] / omega0 (shorter than pi / omega_d)."""
     m = contact.sphere_mass(0.01, 2800.0)
     ctx, eff = impact_ctx("pair", model="hooke", restitution=e_in, hooke_kn=1e7,
-                          steps_per_contact=200)
+                          steps_per_contact=1000)
     got = run_impact(ctx)
     assert got["e"] == pytest.approx(e_in, rel=0.01)
-    t_c = contact.linear_contact_time(1e7, m / 2, e_in)
+    omega0 = math.sqrt(1e7 / (m / 2))
+    t_c = contact.linear_no_tension(e_in)["contact_time_w0"] / omega0
     assert got["contact_time"] == pytest.approx(t_c, rel=0.01)
+    # the normal force never pulls
+    assert min(f["f"][0, 1] for f in got["frames"]) >= 0.0
 
 
-def hertz_ode_restitution(e_in: float, r_eff: float, m_eff: float, e_star: float,
+def hertz_ode_restitution(beta: float, r_eff: float, m_eff: float, e_star: float,
                           v0: float, n: int = 20000) -> float:
-    """Independent RK4 integration of m* x'' = -(4/3 E* sqrt(R* x) x + g_n(x) x') with the
-    LIGGGHTS damping g_n = -2 sqrt(5/6) beta sqrt(2 E* sqrt(R* x) m*), x = overlap."""
-    beta = beta_of(e_in)
+    """Independent RK4 integration of m* x'' = -max(4/3 E* sqrt(R* x) x + g_n(x) x', 0) with
+    the LIGGGHTS damping g_n = 2 sqrt(5/6) beta sqrt(2 E* sqrt(R* x) m*), x = overlap."""
 
     def acc(x: float, u: float) -> float:
         if x <= 0.0:
             return 0.0
         s = math.sqrt(r_eff * x)
-        gn = -2.0 * SQRT_5_6 * beta * math.sqrt(2.0 * e_star * s * m_eff)
-        return -(4.0 / 3.0 * e_star * s * x + gn * u) / m_eff
+        gn = 2.0 * SQRT_5_6 * beta * math.sqrt(2.0 * e_star * s * m_eff)
+        return -max(4.0 / 3.0 * e_star * s * x + gn * u, 0.0) / m_eff
 
     t_c = contact.hertz_impact(r_eff, m_eff, e_star, v0)["contact_time"]
     h = 2.0 * t_c / n
@@ -141,19 +148,17 @@ def hertz_ode_restitution(e_in: float, r_eff: float, m_eff: float, e_star: float
     raise AssertionError("ODE contact did not end")
 
 
-HERTZ_E: dict[float, tuple[float, float]] = {}
-
-
 @pytest.mark.parametrize("e_in", [0.2, 0.5, 0.8, 1.0])
-def test_hertz_restitution_matches_ode(e_in):
-    ctx, eff = impact_ctx("pair", restitution=e_in, steps_per_contact=300)
+def test_hertz_restitution(e_in):
+    """With the context's damping_ratio the measured rebound ratio is e_in (1 %), and it
+    agrees with an independent integration of the same no-tension force law."""
+    ctx, eff = impact_ctx("pair", restitution=e_in, steps_per_contact=1500)
     got = run_impact(ctx)["e"]
-    ode = hertz_ode_restitution(e_in, eff["r_eff"], eff["m_eff"], eff["e_eff"], eff["v_rel"])
-    HERTZ_E[e_in] = (got, ode)
+    ode = hertz_ode_restitution(ctx["damping_ratio"], eff["r_eff"], eff["m_eff"],
+                                eff["e_eff"], eff["v_rel"])
     print(f"hertz e_in {e_in}: reference e_out {got:.5f}, ODE {ode:.5f}")
+    assert got == pytest.approx(e_in, rel=0.01)
     assert got == pytest.approx(ode, rel=0.005)
-    # LIGGGHTS' damping gives nearly, not exactly, e_out = e_in for Hertz
-    assert got == pytest.approx(e_in, rel=0.05)
 
 
 @pytest.mark.parametrize("e_in", [1.0, 0.8])
@@ -174,9 +179,11 @@ def test_oblique_sliding_branch(e_in):
           f" wR/vn {wr:.4f} (rigid {want['omega_r']:.4f})")
     # the tangential impulse J spins the sphere: w R = 5/2 J/m (lever r - dn/2 ~ r)
     assert wr == pytest.approx(2.5 * (tan_in - vt), rel=0.002)
-    # J = mu * integral |Fn| dt; with damping Fn turns slightly attractive at the end of the
-    # contact (LIGGGHTS' limitForce off) and |Fn| counts that too: a loose bound for e < 1
-    tol = 0.005 if e_in == 1.0 else 0.03
+    # J = mu * integral Fn dt = mu m (1 + e) vn for a contact that never pulls; with e < 1
+    # the tangential dashpot adds to the spring while it sticks (as in LIGGGHTS' history
+    # model, where the dashpot is added after the Coulomb test), ~0.5 % more impulse
+    tol = 0.005 if e_in == 1.0 else 0.01
+    assert e_out == pytest.approx(e_in, rel=0.01)
     assert vt == pytest.approx(tan_in - mu * (1 + e_out), rel=tol)
     assert wr == pytest.approx(2.5 * mu * (1 + e_out), rel=tol)
     assert vt == pytest.approx(want["vt_out"], rel=tol)

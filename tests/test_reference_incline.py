@@ -26,6 +26,7 @@ def incline_ctx(body="sphere", theta_deg=10.0, friction=0.5, rolling_friction=0.
     return {
         "case": "incline", "body": body, "model": model, "natoms": 2 if body == "pair" else 1,
         "radius": R, "density": RHO, "young": E, "poisson": NU, "restitution": 0.5,
+        "damping_ratio": contact.damping_ratio(model, 0.5),
         "friction": friction, "rolling_friction": rolling_friction, "wall_young": E,
         "wall_poisson": NU, "hooke_kn": 200.0, "hooke_kn_wall": 400.0, "char_velocity": 1.0,
         "gravity": G, "theta_deg": theta_deg, "dt": dt, "steps": steps,
@@ -110,7 +111,7 @@ def test_disk_2d_mass_inertia_and_rolling():
     assert p.inertia[0] == pytest.approx(0.5 * m * R**2)
     assert p.w.shape == (1, 1)
     mat = Material(E, NU)
-    law = ContactLaw.between("hertz", mat, mat, 0.5, 0.5)
+    law = ContactLaw.between("hertz", mat, mat, contact.damping_ratio("hertz", 0.5), 0.5)
     wall = PlaneWall(np.zeros(2), np.array([0.0, 1.0]), law)
     s, c = math.sin(math.radians(th)), math.cos(math.radians(th))
     dt = 0.3 * contact.rayleigh_time_step(R, RHO, E, NU)

@@ -4,6 +4,7 @@ history across rebuilds), the time-step refusal and the unstable verdict."""
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -33,7 +34,7 @@ def test_elastic_gas_conserves_energy():
     v -= v.mean(axis=1, keepdims=True)
     radius = rng.uniform(0.9, 1.1, 64) * R
     p = particles.spheres(x, radius, RHO, v=v)
-    law = ContactLaw.between("hertz", MAT, MAT, 1.0, 0.0)
+    law = ContactLaw.between("hertz", MAT, MAT, 0.0, 0.0)
     m_eff = float(p.mass.min()) / 2
     t_c = contact.hertz_impact(R / 2, m_eff, law.e_star, 2.0 * 1.7)["contact_time"]
     sim = Simulation(p, law, t_c / 50, box_lo=[0, 0, 0], box_hi=[box] * 3,
@@ -64,8 +65,9 @@ def test_static_column_overlaps(model):
     z = R + 2 * R * np.arange(n)
     p = particles.spheres(np.vstack([np.zeros(n), np.zeros(n), z]), R, RHO)
     kn = 50.0
-    law = ContactLaw.between(model, MAT, MAT, 0.3, 0.5, kn=kn)
-    wall_law = ContactLaw.between(model, MAT, MAT, 0.3, 0.5, kn=2 * kn)
+    beta = contact.damping_ratio(model, 0.3)
+    law = ContactLaw.between(model, MAT, MAT, beta, 0.5, kn=kn)
+    wall_law = ContactLaw.between(model, MAT, MAT, beta, 0.5, kn=2 * kn)
     wall = PlaneWall(np.zeros(3), np.array([0, 0, 1.0]), wall_law)
     m = float(p.mass[0])
     if model == "hertz":
@@ -123,7 +125,8 @@ def sheared_pair(rebuild_every_step: bool):
     p = particles.spheres(x, R, RHO)
     p.frozen[0] = True
     p.ext_force[0, 1] = 0.2 * float(p.mass[1]) * G
-    law = ContactLaw.between("hertz", MAT, MAT, 0.5, 0.3, rolling_friction=0.05)
+    law = ContactLaw.between("hertz", MAT, MAT, contact.damping_ratio("hertz", 0.5), 0.3,
+                              rolling_friction=0.05)
     dt = 0.2 * contact.rayleigh_time_step(R, RHO, E, NU)
     sim = Simulation(p, law, dt, gravity=np.array([0, 0, -G]), skin=1e-4)
     for _ in range(400):
@@ -145,7 +148,8 @@ def test_history_survives_rebuilds_and_frozen_stays():
 
 def incline_ctx(**over):
     ctx = {"case": "incline", "body": "sphere", "model": "hertz", "natoms": 1, "radius": R,
-           "density": RHO, "young": E, "poisson": NU, "restitution": 0.5, "friction": 0.5,
+           "density": RHO, "young": E, "poisson": NU, "restitution": 0.5,
+           "damping_ratio": contact.damping_ratio("hertz", 0.5), "friction": 0.5,
            "rolling_friction": 0.0, "wall_young": E, "wall_poisson": NU, "hooke_kn": 200.0,
            "hooke_kn_wall": 400.0, "char_velocity": 1.0, "gravity": G, "theta_deg": 10.0,
            "dt": 1e-6, "steps": 2000, "dump_every": 100, "check_every": 10, "ke_max": 1e-3,
@@ -164,9 +168,11 @@ def test_too_large_dt_refused_before_the_run():
         timestep.from_fraction(1.5, dt_r)
     # exactly the critical step is allowed
     assert cases.build(incline_ctx(dt=dt_r)).sim.dt == dt_r
-    # hooke: the linear contact time bounds it
-    ctx = incline_ctx(model="hooke")
-    t_c = contact.linear_contact_time(400.0, contact.sphere_mass(R, RHO), 0.5)
+    # hooke: the linear contact time pi / (omega0 sqrt(1 - beta^2)) bounds it
+    beta = contact.damping_ratio("hooke", 0.5)
+    ctx = incline_ctx(model="hooke", damping_ratio=beta)
+    omega0 = math.sqrt(400.0 / contact.sphere_mass(R, RHO))
+    t_c = math.pi / (omega0 * math.sqrt(1 - beta**2))
     with pytest.raises(InputError):
         cases.build({**ctx, "dt": t_c / 4})
     cases.build({**ctx, "dt": t_c / 6})
@@ -180,3 +186,42 @@ def test_blow_up_is_classified_unstable():
     assert out.steps < setup.steps
     assert any(w in out.reason for w in ("kinetic energy", "overlap", "left the box",
                                          "non-finite"))
+
+
+@pytest.mark.parametrize("model", ["hertz", "hooke"])
+def test_scalar_contact_law_matches_vectorised(model):
+    """granbench.reference.tiny writes the law again on floats (for 1-2 particle systems):
+    random contacts, sticking and sliding, with rolling friction, must agree to 1e-12."""
+    from granbench.reference.contacts import contact_forces
+    from granbench.reference.tiny import contact_one
+
+    rng = np.random.default_rng(10037)
+    law = ContactLaw.between(model, MAT, Material(2 * E, 0.3), 0.4, 0.3, rolling_friction=0.1,
+                             kn=300.0)
+    m = 64
+    dn = rng.uniform(1e-8, 1e-5, m)
+    en = rng.normal(size=(3, m))
+    en /= np.linalg.norm(en, axis=0)
+    vr = rng.normal(0, 0.05, (3, m))
+    arm_spin = rng.normal(0, 0.05, (3, m))
+    spin = rng.normal(0, 50.0, (3, m))
+    reff, meff = rng.uniform(2e-4, 1e-3, m), rng.uniform(1e-6, 1e-5, m)
+    shear = rng.normal(0, 1e-6, (3, m))
+    roll = rng.normal(0, 1e-9, (3, m))
+    vs, vroll = shear.copy(), roll.copy()
+    res = contact_forces(law, 1e-6, dn, en, vr, arm_spin, reff, meff, vs, spin, vroll)
+    slipped = 0
+    for k in range(m):
+        sh, rl = shear[:, k].tolist(), roll[:, k].tolist()
+        force, arm, mr = contact_one(law, 1e-6, float(dn[k]), tuple(en[:, k]), tuple(vr[:, k]),
+                                     tuple(arm_spin[:, k]), float(reff[k]), float(meff[k]), sh,
+                                     tuple(spin[:, k]), rl)
+        np.testing.assert_allclose(force, res.force[:, k], rtol=1e-12, atol=1e-18)
+        np.testing.assert_allclose(arm, res.arm_torque[:, k], rtol=1e-12, atol=1e-18)
+        np.testing.assert_allclose(mr, res.roll_torque[:, k], rtol=1e-12, atol=1e-24)
+        np.testing.assert_allclose(sh, vs[:, k], rtol=1e-12, atol=1e-24)
+        np.testing.assert_allclose(rl, vroll[:, k], rtol=1e-12, atol=1e-24)
+        slipped += abs(np.linalg.norm(res.force[:, k] - res.fn[k] * en[:, k])
+                       - 0.3 * res.fn[k]) < 1e-9 * res.fn[k]
+    assert 0 < slipped < m  # both branches exercised
+    assert (res.fn >= 0).all() and (res.fn == 0).any()  # some contacts would pull: clamped

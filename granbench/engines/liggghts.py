@@ -8,6 +8,10 @@ Keyword mapping (one physical meaning -> LIGGGHTS; see granbench.material):
   mu_r   -> `coefficientRollingFriction peratomtypepair` with `rolling_friction epsd2`
   hooke  -> `characteristicVelocity scalar`; LIGGGHTS derives kn from E*, R*, m* and it, so for
             hooke the Young's moduli written are the ones giving exactly hooke_kn / hooke_kn_wall.
+  frozen -> a `fix freeze` group that is not integrated (LIGGGHTS then takes the other grain's
+            mass as m* in contacts with it, as for a wall)
+Grain tables (gas, column, bed, tilt) become a `read_data` file, written at render time because
+its header holds the simulation box, which only the context knows.
 """
 
 from __future__ import annotations
@@ -19,10 +23,11 @@ from typing import Any
 
 import pandas as pd
 
+from granbench import contact
 from granbench.engines.base import Engine, version_from_command
 from granbench.errors import InputError
-from granbench.parse.liggghts_dump import frames_table, read_frames
-from granbench.parse.liggghts_log import read_thermo
+from granbench.parse.liggghts_dump import frame_table, frames_table, read_frames
+from granbench.parse.liggghts_log import read_series, read_thermo
 from granbench.runner import ProcessOutcome, RunStatus, classify, tail
 
 # ERROR texts that mean the integration blew up rather than a bad deck
@@ -43,11 +48,23 @@ def hooke_y_eff(kn: float, r_eff: float, m_eff: float, v_char: float) -> float:
     return (kn / (16.0 / 15.0 * r_eff**0.4 * (15.0 * m_eff * v_char**2 / 16.0) ** 0.2)) ** 1.25
 
 
+# global_properties.cpp refuses coefficientRestitution <= 0.05
+RESTITUTION_KEYWORD_FLOOR = 0.05
+
+
 def derived(ctx: dict[str, Any]) -> dict[str, Any]:
-    """Deck values that need math Jinja does not have: moduli, gravity vector, domain, skin."""
+    """Deck values that need math Jinja does not have: moduli, gravity vector, domain, skin.
+    Scenes have no single `radius`: render() puts the grains' mean radius there first."""
     r, nu, nuw = ctx["radius"], ctx["poisson"], ctx["wall_poisson"]
+    keyword = contact.restitution_keyword_for(float(ctx["damping_ratio"]))
+    if keyword <= RESTITUTION_KEYWORD_FLOOR:
+        floor = contact.hertz_restitution(contact.linear_damping_ratio(
+            RESTITUTION_KEYWORD_FLOOR), tension=False)
+        raise InputError("restitution", f"{ctx['restitution']!r} is below what LIGGGHTS can "
+                         f"give without tension; allowed with liggghts: [{floor:.4f}, 1]")
     out: dict[str, Any] = {"lig_young_1": float(ctx["young"]),
-                           "lig_young_2": float(ctx["wall_young"])}
+                           "lig_young_2": float(ctx["wall_young"]),
+                           "lig_restitution": keyword}
     if ctx["model"] == "hooke":
         m = 4.0 / 3.0 * math.pi * r**3 * ctx["density"]
         vc = ctx["char_velocity"]
@@ -65,14 +82,38 @@ def derived(ctx: dict[str, Any]) -> dict[str, Any]:
     g = ctx.get("gravity", 0.0)
     out["lig_grav_dir"] = [math.sin(th), 0.0, -math.cos(th)]
     out["lig_gravity"] = float(g)
-    lo, hi = ctx["box_lo"], ctx["box_hi"]
+    # LIGGGHTS refuses E < 5e6 Pa in SI units unless told: soft beds (and hooke's equivalent
+    # moduli) are deliberate here
+    out["lig_soft"] = min(out["lig_young_1"], out["lig_young_2"]) < 5e6
+    out.update(_domain(ctx))
+    return out
+
+
+def _domain(ctx: dict[str, Any]) -> dict[str, Any]:
+    """Simulation box, neighbour method and skin for the case."""
+    lo, hi = list(map(float, ctx["box_lo"])), list(map(float, ctx["box_hi"]))
+    case = ctx.get("case")
+    if case in ("bed", "tilt"):
+        d = 2.0 * float(ctx["radius"])
+        walls = ctx["lateral"] == "walls"
+        dom_lo = [lo[0] - d, lo[1] - d] if walls else [0.0, 0.0]
+        dom_hi = [hi[0] + d, hi[1] + d] if walls else [float(ctx["lx"]), float(ctx["ly"])]
+        # a packed bed: bins, spatial sort, and a skin falling grains cross in tens of steps
+        return {"lig_dom_lo": dom_lo + [lo[2] - d], "lig_dom_hi": dom_hi + [hi[2] + d],
+                "lig_boundary": ["f", "f", "f"] if walls else ["p", "p", "f"],
+                "lig_neighbor": "bin", "lig_sort": True, "lig_skin": 0.25 * d}
+    if case == "gas":
+        lbox = float(ctx["lbox"])
+        return {"lig_dom_lo": [0.0] * 3, "lig_dom_hi": [lbox] * 3, "lig_boundary": ["p"] * 3,
+                "lig_neighbor": "bin",
+                "lig_sort": False, "lig_skin": 0.2 * float(ctx["radius"])}
     # the simulation domain is wider than the check box, so the deck's bounds test fires
     # before LIGGGHTS silently drops an atom at a fixed boundary
     pad = [0.25 * (h - low) for low, h in zip(lo, hi, strict=True)]
-    out["lig_dom_lo"] = [float(low - p) for low, p in zip(lo, pad, strict=True)]
-    out["lig_dom_hi"] = [float(h + p) for h, p in zip(hi, pad, strict=True)]
-    out["lig_skin"] = 0.2 * r
-    return out
+    return {"lig_dom_lo": [low - p for low, p in zip(lo, pad, strict=True)],
+            "lig_dom_hi": [h + p for h, p in zip(hi, pad, strict=True)],
+            "lig_boundary": ["f"] * 3, "lig_neighbor": "nsq", "lig_sort": False,
+            "lig_skin": 0.2 * float(ctx["radius"])}
 
 
 class Liggghts(Engine):
@@ -88,7 +129,20 @@ class Liggghts(Engine):
 
     def render(self, case: str, context: dict[str, Any], rundir: Path) -> Path:
         ctx = dict(context)
+        grains = None
+        # column contexts do not name their table (yet): the base write_inputs default is
+        # grains.txt, so a table of that name in the run directory is the case's grains
+        if "grains_file" not in ctx and (Path(rundir) / "grains.txt").exists():
+            ctx["grains_file"] = "grains.txt"
+        if "grains_file" in ctx:
+            grains = read_table(Path(rundir) / ctx["grains_file"])
+            ctx.setdefault("radius", float(grains["radius"].mean()))
         ctx.update(derived(ctx))
+        if grains is not None:
+            ctx.update(grain_groups(grains))
+            ctx["lig_data_file"] = DATA_FILE
+            write_data_file(Path(rundir) / DATA_FILE, grains, ctx["density"],
+                            ctx["lig_dom_lo"], ctx["lig_dom_hi"])
         return super().render(case, ctx, rundir)
 
     def _file(self, outcome: ProcessOutcome, key: str) -> str:
@@ -115,7 +169,12 @@ class Liggghts(Engine):
         return status, message, tail(text)
 
     def parse(self, rundir: Path) -> dict[str, pd.DataFrame]:
+        """Dispatch on what the deck wrote: scene decks write series.txt (and the bed its final
+        grains), the verification cases a particle dump."""
         rundir = Path(rundir)
+        series = rundir / self.descriptor.extra["series_file"]
+        if series.exists():
+            return self._parse_scene(rundir, series)
         paths = [rundir / n for n in self.descriptor.extra["dump_files"]]
         if not paths[0].exists():
             raise OSError(f"{paths[0]} was not written")
@@ -131,6 +190,61 @@ class Liggghts(Engine):
             if len(thermo):
                 tables["thermo"] = thermo
         return tables
+
+    def _parse_scene(self, rundir: Path, series: Path) -> dict[str, pd.DataFrame]:
+        tables = {"series": read_series(series)}
+        final = rundir / self.descriptor.extra["grains_dump"]
+        if final.exists():
+            frames = list(read_frames(final))
+            if not frames:
+                raise OSError(f"{final} holds no complete frame")
+            df = frame_table(frames[-1]).drop(columns="step")
+            tables["grains"] = df.sort_values("id").reset_index(drop=True)
+        return tables
+
+
+DATA_FILE = "grains.data"
+_IDS_PER_LINE = 40  # `group NAME id ...` adds to a group: long id lists go on several lines
+
+
+def read_table(path: Path) -> pd.DataFrame:
+    """A table written by granbench.engines.base.write_table (`# col col ...` header)."""
+    with open(path) as fh:
+        names = fh.readline().lstrip("#").split()
+    return pd.read_csv(path, sep=r"\s+", comment="#", header=None, names=names)
+
+
+def grain_groups(grains: pd.DataFrame) -> dict[str, Any]:
+    """Atom ids of the frozen and surface grains, in lines of at most _IDS_PER_LINE."""
+    out: dict[str, Any] = {}
+    for flag in ("frozen", "surface"):
+        ids = ([int(i) for i in grains.loc[grains[flag] != 0, "id"]] if flag in grains
+               else [])
+        out[f"lig_{flag}_ids"] = [ids[k:k + _IDS_PER_LINE]
+                                  for k in range(0, len(ids), _IDS_PER_LINE)]
+    return out
+
+
+def write_data_file(path: Path, grains: pd.DataFrame, density: float, lo: list[float],
+                    hi: list[float]) -> None:
+    """LIGGGHTS data file for atom_style granular (= sphere): `id type diameter density x y z`,
+    plus a Velocities section (`id vx vy vz wx wy wz`) when the table has velocities. Frozen
+    grains start at rest whatever the table says: they never move, and a leftover settling
+    speed would enter their contacts' damping for the whole run."""
+    g = grains.sort_values("id")
+    lines = ["LIGGGHTS data file written by granbench", "", f"{len(g)} atoms", "2 atom types",
+             f"{lo[0]!r} {hi[0]!r} xlo xhi", f"{lo[1]!r} {hi[1]!r} ylo yhi",
+             f"{lo[2]!r} {hi[2]!r} zlo zhi", "", "Atoms", ""]
+    for row in g.itertuples(index=False):
+        lines.append(f"{int(row.id)} 1 {2.0 * row.radius!r} {float(density)!r} "
+                     f"{float(row.x)!r} {float(row.y)!r} {float(row.z)!r}")
+    if {"vx", "vy", "vz"} <= set(g.columns):
+        lines += ["", "Velocities", ""]
+        still = (g["frozen"] != 0) if "frozen" in g else pd.Series(False, index=g.index)
+        for row, s in zip(g.itertuples(index=False), still, strict=True):
+            v = (0.0, 0.0, 0.0) if s else (float(row.vx), float(row.vy), float(row.vz))
+            lines.append(f"{int(row.id)} {v[0]!r} {v[1]!r} {v[2]!r} 0.0 0.0 0.0")
+    path.write_text("\n".join(lines) + "\n")
 
 
 def _timestep(deck: Path) -> float:

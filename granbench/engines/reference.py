@@ -1,8 +1,10 @@
 """The reference engine: granbench's own numpy DEM (granbench.reference), run like the others.
 
 Its deck is the validated context itself, written as JSON (no template: the reference reads
-numbers, not commands). It is launched as a subprocess, `python -m granbench.reference
-deck.json`, so timeouts and the GRANBENCH_STATUS protocol work exactly as for LIGGGHTS/YADE.
+numbers, not commands). Input tables (grains) use the base class's `grains.txt` format, read by
+column name (granbench.reference.inputs). It is launched as a subprocess,
+`python -m granbench.reference deck.json`, so timeouts and the GRANBENCH_STATUS protocol work
+exactly as for LIGGGHTS/YADE.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import json
 import math
 import os
 import sys
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -44,8 +47,20 @@ class Reference(Engine):
     def version_of(self, path: str) -> str:
         return granbench.__version__
 
+    def write_inputs(self, rundir: Path, inputs: dict[str, pd.DataFrame]) -> None:
+        super().write_inputs(rundir, inputs)  # <name>.txt, read by column name
+        self._written[Path(rundir).resolve()] = set(inputs)
+
+    @cached_property
+    def _written(self) -> dict[Path, set[str]]:
+        return {}
+
     def render(self, case: str, context: dict[str, Any], rundir: Path) -> Path:
         ctx = {k: _json_safe(v, k) for k, v in context.items()}
+        # the column context does not name its grains table: point the deck at the file
+        # this adapter just wrote (base.write_inputs: grains.txt)
+        if "grains" in self._written.pop(Path(rundir).resolve(), set()):
+            ctx.setdefault("grains_file", "grains.txt")
         ctx.setdefault("case", case)
         ctx.setdefault("engine", self.name)
         rundir.mkdir(parents=True, exist_ok=True)
@@ -66,6 +81,15 @@ class Reference(Engine):
         return [found.path if a in ("python3", self.descriptor.binary) else a for a in argv]
 
     def parse(self, rundir: Path) -> dict[str, pd.DataFrame]:
+        """particles (verification cases), grains + series (bed), series (tilt): which
+        tables a run wrote follows from the case named in its deck."""
+        rundir = Path(rundir)
+        case = json.loads((rundir / self.descriptor.deck_name).read_text()).get("case")
+        if case == "bed":
+            return {name: output.read_named(rundir, name, cols)
+                    for name, cols in output.SCENE_TABLES.items()}
+        if case == "tilt":
+            return {"series": output.read_named(rundir, "series", output.TILT_SERIES)}
         return {"particles": output.read_table(rundir)}
 
 

@@ -54,3 +54,29 @@ def thermo_from_text(text: str) -> pd.DataFrame:
 
 def read_thermo(path: Path | str) -> pd.DataFrame:
     return thermo_from_text(Path(path).read_text(errors="replace"))
+
+
+def series_from_text(text: str, source: str = "<text>") -> pd.DataFrame:
+    """A table a deck wrote with `print ... file/append`: a `# name name ...` header line, then
+    rows of numbers. A last row without its newline (the run was killed mid-write) is dropped;
+    a row of the wrong width is an error (the deck and the header disagree)."""
+    lines = text.split("\n")
+    if lines and lines[-1] != "":
+        lines = lines[:-1]  # cut mid-write
+    if not lines or not lines[0].startswith("#"):
+        raise ValueError(f"{source}: first line must be a '# name name ...' header")
+    names = lines[0][1:].split()
+    rows = []
+    for k, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        row = _row(line, len(names))
+        if row is None:
+            raise ValueError(f"{source}:{k}: expected {len(names)} numbers, got {line!r}")
+        rows.append(row)
+    return pd.DataFrame(rows, columns=names, dtype=float)
+
+
+def read_series(path: Path | str) -> pd.DataFrame:
+    path = Path(path)
+    return series_from_text(path.read_text(errors="replace"), str(path))

@@ -10,8 +10,11 @@ Modules, one job each:
   integrate   velocity Verlet (the scheme of LIGGGHTS nve/sphere)
   simulation  the time loop, stability checks and frame recording
   timestep    Rayleigh / contact-time critical step and the refusal of a too-large dt
-  cases       the verification cases `impact` and `incline` from an engine-contract context
-  output      frames -> the contract's particle table
+  tiny        the same contact law on Python floats, for systems of a few particles
+  cases       the verification cases impact, incline, gas, column from a contract context
+  scenes      the scenes bed and tilt (grains table, lateral periodic/walls, early stops)
+  inputs      the grains input table written by the adapter
+  output      frames -> the contract's particle table; the scenes' grains/series tables
 
 Arrays are component-major, shape (dim, N): x[0] is contiguous, which keeps the per-contact
 gathers and np.bincount scatters fast. In 2D the angular velocity has one component (z).

@@ -1,7 +1,8 @@
 """`python -m granbench.reference deck.json`: run one deck in the current directory.
 
-Writes particles.csv (the contract's table) next to the deck and prints exactly one final
-line `GRANBENCH_STATUS ok` or `GRANBENCH_STATUS unstable <reason>`. Exit status: 0 ok,
+Writes the case's tables next to the deck (particles.csv for the verification cases;
+grains.csv + series.csv for `bed`, series.csv for `tilt`) and prints exactly one final line
+`GRANBENCH_STATUS ok` or `GRANBENCH_STATUS unstable <reason>`. Exit status: 0 ok,
 3 unstable, 2 input error (the message on stderr starts with "reference input error:").
 """
 
@@ -13,7 +14,7 @@ import time
 from pathlib import Path
 
 from granbench.errors import InputError
-from granbench.reference import cases, output
+from granbench.reference import cases, output, scenes
 
 
 def main(argv: list[str]) -> int:
@@ -21,22 +22,28 @@ def main(argv: list[str]) -> int:
         print("usage: python -m granbench.reference deck.json", file=sys.stderr)
         return 2
     deck = Path(argv[0])
+    t0 = time.perf_counter()
     try:
         ctx = json.loads(deck.read_text())
-        setup = cases.build(ctx)
+        if ctx.get("case") in scenes.SCENES:
+            outcome, tables = scenes.run(ctx, deck.parent)
+            for name, table in tables.items():
+                output.write_named(table, deck.parent, name)
+            summary = f"{ctx['case']}: {outcome.steps} steps {outcome.reason}".rstrip()
+        else:
+            setup = cases.build(ctx, deck.parent)
+            sim = setup.sim
+            outcome = sim.run(setup.steps, setup.dump_every, setup.check_every)
+            output.write_table(output.frames_table(sim.p, sim.frames), deck.parent)
+            summary = (f"{outcome.steps} steps of dt {sim.dt:.6g} s, {sim.p.n} particles, "
+                       f"{sim.nl.builds} neighbour builds")
     except InputError as exc:
         print(f"reference input error: {exc}", file=sys.stderr)
         return 2
     except (OSError, json.JSONDecodeError) as exc:
         print(f"reference input error: deck: {exc}", file=sys.stderr)
         return 2
-    sim = setup.sim
-    t0 = time.perf_counter()
-    outcome = sim.run(setup.steps, setup.dump_every, setup.check_every)
-    wall = time.perf_counter() - t0
-    output.write_table(output.frames_table(sim.p, sim.frames), deck.parent)
-    print(f"reference: {outcome.steps} steps of dt {sim.dt:.6g} s, {sim.p.n} particles, "
-          f"{sim.nl.builds} neighbour builds, {wall:.3f} s")
+    print(f"reference: {summary}, {time.perf_counter() - t0:.3f} s")
     if outcome.status == "ok":
         print("GRANBENCH_STATUS ok", flush=True)
         return 0

@@ -119,6 +119,16 @@ class NeighbourList:
         self.x_built = x.copy()
         self.builds += 1
 
+    def build_all(self, n: int, exclude: np.ndarray | None = None) -> None:
+        """Every pair (i < j) as a candidate, for a handful of particles: no rebuilds."""
+        a, b = np.triu_indices(n, 1)
+        if exclude is not None:
+            keep = ~((exclude[a] == exclude[b]) & (exclude[a] >= 0))
+            a, b = a[keep], b[keep]
+        self.keys = (a * n + b).astype(np.int64)
+        self.pi, self.pj = self.keys // n, self.keys % n
+        self.builds += 1
+
     def carry(self, old_keys: np.ndarray, *old: np.ndarray) -> list[np.ndarray]:
         """Per-pair arrays (k, M_old) re-indexed onto the current pairs; new pairs get 0."""
         m = self.keys.size

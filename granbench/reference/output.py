@@ -1,4 +1,5 @@
-"""Recorded frames -> the contract's particle table (one row per particle per frame).
+"""Recorded frames -> the contract's particle table (one row per particle per frame), and
+the scenes' named tables (grains.csv, series.csv).
 
 Columns: step time id x y z vx vy vz wx wy wz fx fy fz radius mass. A 2D run is written in
 the plane z = 0 with its spin as wz, so the table means the same in 2D and 3D.
@@ -60,3 +61,24 @@ def read_table(rundir: Path) -> pd.DataFrame:
     if missing:
         raise ValueError(f"{FILE_NAME} lacks columns {', '.join(missing)}")
     return df.astype({"step": "int64", "id": "int64"})
+
+
+SCENE_TABLES = {"grains": ("id", "x", "y", "z", "vx", "vy", "vz", "radius"),
+                "series": ("time", "ke")}
+TILT_SERIES = ("time", "theta_deg", "ke", "surface_disp")
+
+
+def write_named(df: pd.DataFrame, rundir: Path, name: str) -> Path:
+    """A scene table as rundir/<name>.csv (full precision)."""
+    path = Path(rundir) / f"{name}.csv"
+    df.to_csv(path, index=False, float_format="%.17g")
+    return path
+
+
+def read_named(rundir: Path, name: str, columns: tuple[str, ...]) -> pd.DataFrame:
+    path = Path(rundir) / f"{name}.csv"
+    df = pd.read_csv(path)
+    missing = [c for c in columns if c not in df.columns]
+    if missing:
+        raise ValueError(f"{path.name} lacks columns {', '.join(missing)}")
+    return df.astype({"id": "int64"}) if "id" in df.columns else df

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granbench.reference import integrate
+from granbench.reference import integrate, tiny
 from granbench.reference.contacts import ContactLaw, contact_forces
 from granbench.reference.neighbours import NeighbourList
 from granbench.reference.particles import Particles
@@ -21,6 +21,7 @@ from granbench.reference.vec import dot
 from granbench.reference.walls import PlaneWall, group_walls
 
 Gravity = np.ndarray | Callable[[float], np.ndarray]
+ALL_PAIRS_N = 3  # up to this many particles every pair and wall is a permanent candidate
 
 
 @dataclass
@@ -67,28 +68,45 @@ class Simulation:
         self.exclude = exclude if (exclude >= 0).any() else None
         self.shear = np.zeros((d, 0))
         self.roll = np.zeros((p.w.shape[0], 0))
+        # a few particles: no cell lists and no rebuilds (every pair is a candidate), and the
+        # scalar contact path (granbench.reference.tiny) where numpy's per-call cost dominates
+        self.all_pairs = p.n <= ALL_PAIRS_N
+        self.scalar = d == 3
+        self._plen = [float(self.nl.length[k]) if self.periodic[k] else None for k in range(d)]
         self.time, self.nstep = 0.0, 0
         self.frames: list[dict[str, np.ndarray]] = []
         self._touch = (np.zeros(0, np.int64),) * 2 + (np.zeros(0),)
         self._wall_overlap = 0.0
+        self.unwrap = np.zeros_like(p.x)
         self.rebuild()
         self.compute_forces()
 
     # --- neighbours -------------------------------------------------------------------------
     def rebuild(self) -> None:
         nl, p = self.nl, self.p
-        nl.wrap(p.x)
+        if self.periodic.any():
+            before = p.x.copy()
+            nl.wrap(p.x)
+            self.unwrap += before - p.x  # whole box lengths, for periodic-unwrapped positions
         old = nl.keys
-        nl.build(p.x, p.radius, self.exclude)
+        if self.all_pairs:
+            nl.build_all(p.n, self.exclude)
+        else:
+            nl.build(p.x, p.radius, self.exclude)
         self.shear, self.roll = nl.carry(old, self.shear, self.roll)
+        reach = math.inf if self.all_pairs else nl.skin
         for w in self.wall_groups:
-            w.build(p.x, p.radius, nl.skin, p.w.shape[0])
+            w.build(p.x, p.radius, reach, p.w.shape[0], ~p.frozen, self.scalar)
         r = p.radius
         self.rsum = r[nl.pi] + r[nl.pj]
         self.rsum2 = self.rsum * self.rsum
         self.ri, self.rj = r[nl.pi], r[nl.pj]
         self.reff = self.ri * self.rj / self.rsum
         self.meff = 1.0 / (self.inv_cm[nl.pi] + self.inv_cm[nl.pj])
+
+    def unwrapped_x(self, k: int) -> np.ndarray:
+        """Component k of the positions with periodic wraps undone."""
+        return self.p.x[k] + self.unwrap[k]
 
     # --- forces -----------------------------------------------------------------------------
     def gravity_at(self, t: float) -> np.ndarray:
@@ -113,6 +131,12 @@ class Simulation:
         nl, n, d = self.nl, self.p.n, self.p.dim
         if nl.pi.size == 0:
             self._touch = (nl.pi, nl.pj, np.zeros(0))
+            return
+        if self.scalar and nl.pi.size <= tiny.MAX_CONTACTS:
+            p = self.p
+            dn = tiny.pair_forces(self.law, self.dt, nl.pi, nl.pj, p.x, p.v, p.w, p.radius,
+                                  self.reff, self.meff, self.shear, self.roll, self._plen, f, t)
+            self._touch = (nl.pi, nl.pj, dn)
             return
         si = self.state.take(nl.pi, axis=1)  # one gather for x, v, w of every i
         sj = self.state.take(nl.pj, axis=1)
@@ -156,7 +180,7 @@ class Simulation:
     def step(self) -> None:
         p = self.p
         integrate.first_half(p, self.f, self.t, self.inv_m, self.inv_i, self.bodies, self.dt)
-        if self.nl.needs_rebuild(p.x):
+        if not self.all_pairs and self.nl.needs_rebuild(p.x):
             if not np.isfinite(p.x).all():
                 raise FloatingPointError("non-finite particle positions")
             self.rebuild()
@@ -196,21 +220,21 @@ class Simulation:
         if dump_every and self.nstep == 0 and not self.frames:
             self.record()
         check_every = max(1, int(check_every))
-        for s in range(1, steps + 1):
-            try:
-                with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"):
+            for s in range(1, steps + 1):
+                try:
                     self.step()
-            except FloatingPointError as exc:
-                return Outcome("unstable", f"{exc} at step {self.nstep}", s)
-            last = s == steps
-            if dump_every and (self.nstep % dump_every == 0 or last):
-                self.record()
-            if self.nstep % check_every == 0 or last:
-                reason = self.check()
-                if reason:
-                    if dump_every:
-                        self.record()
-                    return Outcome("unstable", reason, s)
+                except FloatingPointError as exc:
+                    return Outcome("unstable", f"{exc} at step {self.nstep}", s)
+                last = s == steps
+                if dump_every and (self.nstep % dump_every == 0 or last):
+                    self.record()
+                if self.nstep % check_every == 0 or last:
+                    reason = self.check()
+                    if reason:
+                        if dump_every:
+                            self.record()
+                        return Outcome("unstable", reason, s)
         return Outcome("ok", "", steps)
 
     def total_energy(self) -> float:

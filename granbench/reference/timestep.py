@@ -5,9 +5,10 @@
          t_c = 2.868 (m*^2 / (R* E*^2 v_ref))^(1/5) for the stiffest, lightest pairing
          (particle-particle and each wall); v_ref = the largest relative speed the setup
          expects (0 = gravity-driven: the Rayleigh step alone).
-  hooke: dt_crit = t_c,lin / 5, t_c,lin = pi / sqrt(k/m* - (gamma/2m*)^2) for the stiffest,
-         lightest pairing. Velocity Verlet on a linear spring is stable up to 2/omega
-         (= 0.64 t_c); 5 steps per contact keeps a margin of 3.
+  hooke: dt_crit = t_c,lin / 5, t_c,lin = pi / (omega0 sqrt(1 - beta^2)), omega0 =
+         sqrt(k/m*), for the stiffest, lightest pairing (the no-tension contact is shorter
+         still, so this is the safe side). Velocity Verlet on a linear spring is stable up
+         to 2/omega (= 0.64 t_c); 5 steps per contact keeps a margin of 3.
 A run uses dt = fraction * dt_crit (fraction in (0, 1]) or an explicit dt <= dt_crit.
 """
 
@@ -36,8 +37,9 @@ def critical_time_step(model: str, r_min: float, density: float, young: float, p
                 limits.append(t_c / STEPS_PER_CONTACT)
     else:
         for law, _r_eff, m_eff in pairings:
-            limits.append(contact.linear_contact_time(law.kn, m_eff, law.restitution)
-                          / STEPS_PER_CONTACT)
+            omega0 = math.sqrt(law.kn / m_eff)
+            t_c = math.pi / (omega0 * math.sqrt(1.0 - law.damping**2))
+            limits.append(t_c / STEPS_PER_CONTACT)
     return min(limits) if limits else math.inf
 
 

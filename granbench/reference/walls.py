@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from granbench.reference import tiny
 from granbench.reference.contacts import ContactLaw, contact_forces
 
 
@@ -45,12 +46,20 @@ class WallGroup:
         self.keys = np.zeros(0, dtype=np.int64)
         self.cand = np.zeros(0, dtype=np.int64)
         self.shear = self.roll = np.zeros((0, 0))
+        self.scalar = False
+        self.unique = True
 
-    def build(self, x: np.ndarray, radius: np.ndarray, skin: float, nw: int) -> None:
-        """New candidates; the history of those still listed is kept."""
+    def build(self, x: np.ndarray, radius: np.ndarray, skin: float, nw: int,
+              movable: np.ndarray | None = None, scalar: bool = False) -> None:
+        """New candidates; the history of those still listed is kept. Frozen grains
+        (movable False) never get a wall contact: it could not move them, and their
+        infinite contact mass would make the dashpot inf * 0."""
         n = radius.size
         dist = self.normals.T @ x - self.offsets[:, None]  # (nwalls, N)
-        which, cand = np.nonzero(dist < radius + skin)
+        near = dist < radius + skin
+        if movable is not None:
+            near &= movable
+        which, cand = np.nonzero(near)
         keys = which * n + cand  # sorted: np.nonzero is row-major
         shear = np.zeros((x.shape[0], cand.size))
         roll = np.zeros((nw, cand.size))
@@ -62,6 +71,8 @@ class WallGroup:
         self.keys, self.cand, self.shear, self.roll = keys, cand, shear, roll
         self.en = self.normals[:, which]
         self.off = self.offsets[which]
+        self.scalar = scalar and cand.size <= tiny.MAX_CONTACTS  # (3D only: the caller)
+        self.unique = np.unique(cand).size == cand.size  # no particle near two walls
 
     def forces(self, x: np.ndarray, v: np.ndarray, w: np.ndarray, radius: np.ndarray,
                meff: np.ndarray, dt: float, f: np.ndarray, t: np.ndarray) -> float:
@@ -69,6 +80,9 @@ class WallGroup:
         c = self.cand
         if c.size == 0:
             return 0.0
+        if self.scalar:
+            return tiny.wall_forces(self.law, c, self.en, self.off, self.shear, self.roll, x,
+                                    v, w, radius, meff, dt, f, t)
         dn_c = radius[c] - ((self.en * x[:, c]).sum(axis=0) - self.off)
         sel = np.flatnonzero(dn_c > 0.0)
         if sel.size == 0:
@@ -91,7 +105,7 @@ class WallGroup:
             self.roll = np.zeros_like(self.roll)
             self.roll[:, sel] = res.roll_torque
             torque -= res.roll_torque
-        if np.unique(idx).size == idx.size:  # one wall per particle (the usual case)
+        if self.unique or np.unique(idx).size == idx.size:  # one wall per particle
             f[:, idx] += res.force
             t[:, idx] += torque
         else:  # a particle in a corner touches two walls

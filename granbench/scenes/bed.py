@@ -34,6 +34,8 @@ class BedParams(GrainParams):
     settle_ke_ratio: float = param(1e-5, "settled when KE per grain < this x m g d", lo=1e-12,
                                    hi=1.0)
     max_settle_s: float = param(2.0, "longest settling time", unit="s", lo=1e-3, hi=100.0)
+    relax_s: float = param(0.05, "settling again after leveling (0 = skip)", unit="s", lo=0.0,
+                           hi=10.0)
 
     @property
     def lx(self) -> float:
@@ -83,12 +85,32 @@ def bed_context(p: BedParams, grains: pd.DataFrame) -> dict[str, Any]:
     }
 
 
+def level_bed(p: BedParams, settled: pd.DataFrame) -> pd.DataFrame:
+    """Level at depth_d d and, for a rough base, freeze the bottom layer."""
+    bed = packing.level(settled, p.depth_d * p.diameter_m)
+    return packing.freeze_base(bed, p.diameter_m) if p.base == "rough" else bed
+
+
+def measure_bed(p: BedParams, bed: pd.DataFrame) -> dict[str, float]:
+    """Packing fraction between 1.5 d above the base and 1.5 d below the surface (the middle
+    half of the bed when it is thinner than 6 d: the slab must not vanish)."""
+    d = p.diameter_m
+    h = packing.surface_height(bed, p.lx, p.ly, d)
+    lo, hi = min(1.5 * d, h / 4), max(h - 1.5 * d, 3 * h / 4)
+    phi = packing.packing_fraction(bed, p.lx, p.ly, lo, hi)
+    return {"packing_fraction": phi, "surface_height_m": h, "n_grains": float(len(bed))}
+
+
 def finish_bed(p: BedParams, settled: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, float]]:
     """Level, freeze the base, measure: the prepared bed and its summary."""
-    d = p.diameter_m
-    bed = packing.level(settled, p.depth_d * d)
-    if p.base == "rough":
-        bed = packing.freeze_base(bed, d)
-    h = packing.surface_height(bed, p.lx, p.ly, d)
-    phi = packing.packing_fraction(bed, p.lx, p.ly, 1.5 * d, h - 1.5 * d)
-    return bed, {"packing_fraction": phi, "surface_height_m": h, "n_grains": float(len(bed))}
+    bed = level_bed(p, settled)
+    return bed, measure_bed(p, bed)
+
+
+def relax_context(p: BedParams, bed: pd.DataFrame) -> dict[str, Any]:
+    """A second `bed` run on the leveled bed: leveling leaves a surface that creeps; without
+    this the tilt scene's displacement criterion measures that creep as if it were motion."""
+    ctx = bed_context(p, bed)
+    ctx["min_steps"] = math.ceil(p.relax_s / p.dt)
+    ctx["steps"] = max(ctx["steps"], ctx["min_steps"])
+    return ctx

@@ -60,7 +60,7 @@ def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s:
     grains = bed_scene.initial_grains(p)
     if found and path.exists():
         bed = pd.read_csv(path)
-        _, info = bed_scene.finish_bed(p, bed)
+        info = bed_scene.measure_bed(p, bed)
         run = RunResult(engine.name, version, "bed", RunStatus.OK, "reused prepared bed",
                         str(path))
         return SceneResult("bed", run, {**info, "reused": True}, {"bed": bed})
@@ -70,7 +70,16 @@ def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s:
     if not run.ok:
         return SceneResult("bed", run)
     settled = tables["grains"].merge(grains[["id", "frozen"]], on="id")
-    bed, info = bed_scene.finish_bed(p, settled)
+    bed = bed_scene.level_bed(p, settled)
+    if p.relax_s > 0:
+        run, relaxed = run_case(engine, "bed", bed_scene.relax_context(p, bed),
+                                outdir / "bed-relax", timeout_s, params=dataclasses.asdict(p),
+                                inputs={"grains": bed})
+        if not run.ok:
+            return SceneResult("bed", run)
+        bed = relaxed["grains"].merge(bed[["id", "frozen"]], on="id")
+        tables = {**tables, "relax_series": relaxed["series"]}
+    info = bed_scene.measure_bed(p, bed)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     bed.to_csv(tmp, index=False)

@@ -4,7 +4,8 @@ Gravity is g (sin theta, 0, -cos theta) with theta = theta_start + rate t. The a
 criterion (documented, the same in every engine): the mean down-slope displacement of the
 surface grains (centre within one diameter of the surface) since the start of the tilt exceeds
 `avalanche_disp_d` grain diameters. The kinetic energy is recorded alongside. The deck stops at
-the criterion (early stop) or at theta_max.
+the criterion (early stop) or at theta_max. The bed first rests `relax_start_s` at theta_start:
+turning gravity at once makes it creep by ~0.2 d, which would otherwise eat into the criterion.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ class TiltParams(BedParams):
     avalanche_disp_d: float = param(0.5, "avalanche when surface grains moved this far (in d)",
                                     lo=1e-3, hi=100.0)
     sample_every_deg: float = param(0.1, "time-series sampling", unit="deg", lo=1e-4, hi=5.0)
+    relax_start_s: float = param(0.3, "rest at theta_start before tilting (the bed creeps "
+                                 "when gravity turns at once)", unit="s", lo=0.0, hi=10.0)
 
     def check(self) -> None:
         super().check()
@@ -62,6 +65,7 @@ def tilt_context(p: TiltParams, bed: pd.DataFrame) -> dict[str, Any]:
         "theta_start_deg": p.theta_start_deg, "rate_deg_s": p.rate_deg_s,
         "theta_deg": p.theta_start_deg,
         "steps": math.ceil(duration / p.dt), "check_every": sample, "sample_every": sample,
+        "relax_steps": math.ceil(p.relax_start_s / p.dt),
         "avalanche_disp": p.avalanche_disp_d * d,
         # an avalanche of the whole bed sliding freely for the run bounds the kinetic energy
         "ke_max": len(bed) * m * (GRAVITY * duration) ** 2 + 1e-300,

@@ -108,7 +108,8 @@ def column_context(p: ColumnParams) -> dict[str, Any]:
             "steps": steps, "dump_every": max(1, steps // 100),
             "check_every": max(1, steps // 20),
             "ke_max": p.n_spheres * m * GRAVITY * h * 2,
-            "box_lo": [-h, -h, -p.radius_m], "box_hi": [h, h, 3 * h]}
+            "box_lo": [-h, -h, -p.radius_m], "box_hi": [h, h, 3 * h],
+            "grains_file": "grains.txt"}
 
 
 def column_grains(p: ColumnParams) -> pd.DataFrame:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from granbench.engines.base import Engine
-from granbench.errors import GranbenchError
+from granbench.errors import GranbenchError, InputError
 from granbench.params import validate
 from granbench.pipeline import run_case
 from granbench.verify import measure, physics
@@ -91,7 +91,9 @@ def _items() -> list[Item]:
     p2 = ImpactParams(geometry="wall", **ALUMINIUM, speed_m_s=0.2)
     items.append(Item("co2-hertz-wall", "impact", p2, _elastic(p2)))
     for model in ("hertz", "hooke"):
-        for e in (0.2, 0.4, 0.6, 0.8, 1.0):
+        # Chung & Ooi go down to e = 0.2; LIGGGHTS 3.8 refuses coefficientRestitution <= 0.05,
+        # which limits contacts that never pull to e >= 0.214, so the lowest case is 0.25
+        for e in (0.25, 0.4, 0.6, 0.8, 1.0):
             # strong damping needs fine steps: at dt = t_c/200 e=0.2 comes out 2 % low
             p = ImpactParams(geometry="wall", model=model, **GLASS, speed_m_s=1.0,
                              restitution=e, timestep_fraction=0.0005)
@@ -99,7 +101,7 @@ def _items() -> list[Item]:
             if model == "hooke":
                 checks.append(Check("contact_time", _const(impact_expected(p)["contact_time"]),
                                     0.01))
-            items.append(Item(f"co3-{model}-e{e:.1f}", "impact", p, tuple(checks)))
+            items.append(Item(f"co3-{model}-e{e:.2f}", "impact", p, tuple(checks)))
     limit = 3.5 * OBLIQUE_MU * (1 + OBLIQUE_E)
     for tan in (0.2, 0.4, 1.0, 1.5, 2.0):
         p = ImpactParams(geometry="wall", **ALUMINA, restitution=OBLIQUE_E,
@@ -194,21 +196,26 @@ def context_for(item: Item) -> tuple[dict, dict]:
     return physics.column_context(p), {"grains": physics.column_grains(p)}
 
 
-def run_item(engine: Engine, item: Item, workdir: Path, timeout_s: float = 300.0) -> list[Row]:
-    rundir = workdir / engine.name / item.name
+def _measure_run(engine: Engine, item: Item, rundir: Path, timeout_s: float
+                 ) -> tuple[dict[str, float], str]:
+    """The measured quantities of one run, or ({}, why there are none)."""
     context, inputs = context_for(item)
-    result, tables = run_case(engine, item.case, context, rundir, timeout_s,
-                              params=asdict(item.params), inputs=inputs)
+    try:
+        result, tables = run_case(engine, item.case, context, rundir, timeout_s,
+                                  params=asdict(item.params), inputs=inputs)
+    except InputError as exc:  # the engine cannot represent this case: a failed check
+        return {}, f"refused: {exc}"
+    if not result.ok:
+        return {}, f"{result.status.value}: {result.message}"
+    try:
+        return measure_item(item, tables), ""
+    except GranbenchError as exc:
+        return {}, f"measurement failed: {exc}"
+
+
+def run_item(engine: Engine, item: Item, workdir: Path, timeout_s: float = 300.0) -> list[Row]:
+    measured, note = _measure_run(engine, item, workdir / engine.name / item.name, timeout_s)
     rows: list[Row] = []
-    measured: dict[str, float] = {}
-    note = ""
-    if result.ok:
-        try:
-            measured = measure_item(item, tables)
-        except GranbenchError as exc:
-            note = f"measurement failed: {exc}"
-    else:
-        note = f"{result.status.value}: {result.message}"
     for check in item.checks:
         if measured:
             expected = check.expected(measured)

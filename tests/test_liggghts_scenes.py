@@ -1,0 +1,104 @@
+"""Scenes bed and tilt on the real LIGGGHTS, through granbench.scenes.run.run_scene, on a small
+box (6 x 4 d, bed 3 d deep, ~120 soft 6 mm grains; each run takes a few seconds).
+
+Marked `liggghts`; skipped when the binary is not installed.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from granbench.engines.liggghts import ENGINE
+from granbench.scenes.run import run_scene
+from granbench.scenes.tilt import TiltParams
+
+pytestmark = [
+    pytest.mark.liggghts,
+    pytest.mark.skipif(ENGINE.locate() is None, reason="liggghts not installed"),
+]
+
+SMALL = dict(length_d=6.0, width_d=4.0, depth_d=3.0, diameter_m=6e-3, young_pa=5e6)
+
+
+def small(**overrides) -> TiltParams:
+    return TiltParams(**{**SMALL, **overrides})
+
+
+@pytest.fixture
+def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    root = tmp_path / "cache"
+    monkeypatch.setenv("GRANBENCH_CACHE", str(root))
+    return root
+
+
+def bed(p: TiltParams, out: Path):
+    r = run_scene("bed", ENGINE, p, out, timeout_s=120)
+    assert r.run.ok, r.run.message + "\n" + r.run.log_tail
+    return r
+
+
+def test_bed_settles_packs_and_is_cached(cache: Path, tmp_path: Path) -> None:
+    p = small()
+    first = bed(p, tmp_path / "a")
+    s = first.summary
+    assert not s["reused"]
+    assert 0.5 <= s["packing_fraction"] <= 0.66
+    # leveled at depth_d d (grain centres), so the tops stand about half a grain above it
+    assert abs(s["surface_height_m"] - p.depth_d * p.diameter_m) < 0.75 * p.diameter_m
+    grains = first.tables["grains"]
+    assert list(grains.columns[:8]) == ["id", "x", "y", "z", "vx", "vy", "vz", "radius"]
+    assert grains.x.between(0, p.lx).all() and grains.y.between(0, p.ly).all()  # wrapped
+    series = first.tables["series"]
+    assert series.time.iloc[0] == 0.0 and series.ke.iloc[-1] < series.ke.max()
+    # stopped early on the settled kinetic energy, not at max_settle_s
+    assert series.time.iloc[-1] < 0.9 * p.max_settle_s
+    assert (first.tables["bed"].frozen.sum() > 0) and len(list(cache.rglob("*.csv"))) == 1
+
+    again = bed(p, tmp_path / "b")
+    assert again.summary["reused"]
+    pd.testing.assert_frame_equal(again.tables["bed"], first.tables["bed"], check_dtype=False)
+
+
+def test_same_seed_same_bed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    beds = []
+    for k in range(2):  # separate caches: both are real runs
+        monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / f"cache{k}"))
+        r = bed(small(), tmp_path / f"run{k}")
+        assert not r.summary["reused"]
+        beds.append(r.tables["bed"])
+    pd.testing.assert_frame_equal(beds[0], beds[1], check_exact=True)
+
+
+def test_walled_bed(cache: Path, tmp_path: Path) -> None:
+    p = small(lateral="walls", base="flat")
+    r = bed(p, tmp_path)
+    g = r.tables["grains"]
+    # plane walls at 0 and lx, ly: no grain centre closer to them than its radius allows
+    tol = 0.05 * p.diameter_m
+    assert (g.x - g.radius > -tol).all() and (g.x + g.radius < p.lx + tol).all()
+    assert (g.y - g.radius > -tol).all() and (g.y + g.radius < p.ly + tol).all()
+    assert 0.45 <= r.summary["packing_fraction"] <= 0.66
+
+
+def test_tilt_avalanches_and_reruns_identically(cache: Path, tmp_path: Path) -> None:
+    p = small()
+    first = run_scene("tilt", ENGINE, p, tmp_path / "a", timeout_s=300)
+    assert first.run.ok, first.run.message + "\n" + first.run.log_tail
+    theta_a = first.summary["theta_a_deg"]
+    assert 15.0 <= theta_a <= 40.0
+    series = first.tables["series"]
+    assert list(series.columns) == ["time", "theta_deg", "ke", "surface_disp"]
+    # theta follows the tilt rate, and the run stopped at the criterion, before theta_max
+    assert series.theta_deg.to_numpy() == pytest.approx(
+        p.theta_start_deg + p.rate_deg_s * series.time.to_numpy(), rel=1e-9)
+    assert series.surface_disp.iloc[-1] > p.avalanche_disp_d * p.diameter_m
+    assert series.theta_deg.iloc[-1] < p.theta_max_deg
+
+    second = run_scene("tilt", ENGINE, p, tmp_path / "b", timeout_s=300)
+    assert second.run.ok and second.summary["bed_reused"]
+    assert second.summary["theta_a_deg"] == theta_a  # serial reruns are bitwise identical
+    assert not math.isnan(theta_a)
