@@ -81,3 +81,41 @@ def test_non_finite(tmp_path: Path) -> None:
     _write(tmp_path / FILENAME, [row])
     with pytest.raises(YadeOutputError, match="non-finite"):
         read_particles(tmp_path / FILENAME)
+
+
+# --- scene outputs ---------------------------------------------------------------------------
+def _table(path: Path, header: str, rows: list[list[float]]) -> None:
+    with open(path, "w") as f:
+        f.write("# " + header + "\n")
+        np.savetxt(f, np.array(rows), fmt="%.17g")
+
+
+def test_bed_run_gives_grains_and_series(tmp_path: Path) -> None:
+    _table(tmp_path / "out_grains.txt", "id x y z vx vy vz radius",
+           [[2, 0.1, 0.2, 0.003, 0, 0, 0, 0.003], [1, 0.0, 0.0, 0.003, 0, 0, 0, 0.003]])
+    _table(tmp_path / "out_series.txt", "time ke", [[0.0, 1e-3], [0.01, 1e-6]])
+    tables = parse_rundir(tmp_path)
+    assert set(tables) == {"grains", "series"}
+    assert tables["grains"]["id"].tolist() == [1, 2]
+    assert tables["grains"]["id"].dtype == np.int64
+    assert list(tables["series"].columns) == ["time", "ke"]
+
+
+def test_tilt_run_gives_series_only(tmp_path: Path) -> None:
+    _table(tmp_path / "out_series.txt", "time theta_deg ke surface_disp",
+           [[0.0, 15.0, 0.0, 0.0], [0.01, 15.1, 1e-7, 1e-5]])
+    tables = parse_rundir(tmp_path)
+    assert list(tables) == ["series"]
+    assert tables["series"].theta_deg.tolist() == [15.0, 15.1]
+
+
+def test_bed_series_without_grains_is_an_error(tmp_path: Path) -> None:
+    _table(tmp_path / "out_series.txt", "time ke", [[0.0, 1e-3]])
+    with pytest.raises(YadeOutputError, match="both"):
+        parse_rundir(tmp_path)
+
+
+def test_scene_table_with_wrong_header_is_an_error(tmp_path: Path) -> None:
+    _table(tmp_path / "out_series.txt", "time theta ke", [[0.0, 15.0, 0.0]])
+    with pytest.raises(YadeOutputError, match="header"):
+        parse_rundir(tmp_path)
