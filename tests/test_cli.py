@@ -49,3 +49,16 @@ def test_params_lists_units_and_ranges(capsys):
     assert main(["params", "incline"]) == 0
     out = capsys.readouterr().out
     assert "theta_deg" in out and "[0, 80] deg" in out
+
+
+@pytest.mark.liggghts
+def test_doctor_finds_engines_and_names_what_is_missing(tmp_path):
+    p = run_cli("doctor", cwd=tmp_path)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "LIGGGHTS-PUBLIC 3.8.0" in p.stdout and "yade 2023" in p.stdout
+    env = dict(os.environ, PATH=str(tmp_path), PYTHONPATH=str(ROOT))
+    q = subprocess.run([sys.executable, "-m", "granbench", "doctor"], capture_output=True,
+                       text=True, cwd=tmp_path, env=env)
+    assert q.returncode == 1
+    assert "liggghts  MISSING" in q.stdout and "apt-get install" in q.stdout
+    assert "missing: liggghts" in q.stderr
