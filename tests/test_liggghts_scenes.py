@@ -1,11 +1,13 @@
-"""Scenes bed and tilt on the real LIGGGHTS, through granbench.scenes.run.run_scene, on a small
-box (6 x 4 d, bed 3 d deep, ~120 soft 6 mm grains; each run takes a few seconds).
+"""Scenes bed, tilt and slider on the real LIGGGHTS, through granbench.scenes.run.run_scene, on
+small boxes (6 x 4 d, bed 3 d deep, ~120 soft 6 mm grains; the slider 12 x 8 d, 280 grains and a
+36-sphere Sigma* = 9 plate; each run takes a few seconds).
 
 Marked `liggghts`; skipped when the binary is not installed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -13,7 +15,9 @@ import pandas as pd
 import pytest
 
 from granbench.engines.liggghts import ENGINE
-from granbench.scenes.run import run_scene
+from granbench.pipeline import run_case
+from granbench.scenes.run import prepare_bed, run_scene
+from granbench.scenes.slider import SliderParams, slider_context, slider_outcome, slider_spheres
 from granbench.scenes.tilt import TiltParams
 
 pytestmark = [
@@ -102,3 +106,80 @@ def test_tilt_avalanches_and_reruns_identically(cache: Path, tmp_path: Path) -> 
     assert second.run.ok and second.summary["bed_reused"]
     assert second.summary["theta_a_deg"] == theta_a  # serial reruns are bitwise identical
     assert not math.isnan(theta_a)
+
+
+# --- slider -------------------------------------------------------------------------------------
+# One bed for every slider test (theta, P*, friction are not bed parameters: same bed key)
+SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=3.0, diameter_m=6e-3, young_pa=5e6,
+              sigma_star=9.0, max_time_s=0.5)
+
+
+@pytest.fixture(scope="module")
+def slider_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("slider-cache")
+
+
+@pytest.fixture
+def shared(slider_cache: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("GRANBENCH_CACHE", str(slider_cache))
+    return slider_cache
+
+
+def check_series(series: pd.DataFrame, p: SliderParams) -> None:
+    assert list(series.columns) == ["time", "x", "y", "z", "vx", "vy", "vz"]
+    first = series.iloc[0]
+    # created at rest at the context's place (x0 = lx / 4, y0 = ly / 2), time from creation
+    assert first.time == 0.0 and (first.vx, first.vy, first.vz) == (0.0, 0.0, 0.0)
+    assert first.x == pytest.approx(0.25 * p.lx) and first.y == pytest.approx(0.5 * p.ly)
+    assert series.time.iloc[-1] <= p.max_time_s + 1.01 * p.dt  # steps = ceil(max_time / dt)
+
+
+def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> None:
+    p = SliderParams(**SLIDER, theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0)
+    r = run_scene("slider", ENGINE, p, tmp_path, timeout_s=300)
+    assert r.run.ok, r.run.message + "\n" + r.run.log_tail
+    s = r.summary
+    assert s["theta_deg"] == pytest.approx(10.0) and s["outcome"] == "stopped"
+    assert 0.0 <= s["distance_d"] < p.l_star
+    # the 19x-dense plate (P* = 5) presses into the soft bed: a track, but less than a grain
+    assert 0.0 < s["track_depth_m"] < p.diameter_m
+    check_series(r.tables["series"], p)
+
+
+def glued_run(p: SliderParams, out: Path):
+    """The prepared bed with every grain frozen ('glued grains'): only the plate moves."""
+    prepared = prepare_bed(ENGINE, p, out, 300)
+    assert prepared.run.ok, prepared.run.message
+    bed = prepared.tables["bed"].assign(frozen=1)
+    surface = prepared.summary["surface_height_m"]
+    run, tables = run_case(ENGINE, "slider", slider_context(p, bed, surface), out / "slider",
+                           300, params=dataclasses.asdict(p),
+                           inputs={"grains": bed, "slider": slider_spheres(p)})
+    assert run.ok, run.message + "\n" + run.log_tail
+    check_series(tables["series"], p)
+    return slider_outcome(tables["series"], p, surface), tables["series"]
+
+
+@pytest.mark.parametrize("theta, mu, outcome", [
+    # mu = 0.40 but tan(theta) > 0.40 is not enough: the plate's d/4 spheres sit in the hollows
+    # between the glued grains and must climb out of them (it stopped after ~1 d at 30-35 deg,
+    # ~8 d at 45 deg, slid from 50 deg)
+    (30.0, 0.40, "stopped"),
+    (55.0, 0.40, "slid"),
+    # without friction the same roughness does not hold it at 30 deg
+    (30.0, 0.0, "slid"),
+])
+def test_slider_on_glued_grains(shared: Path, tmp_path: Path, theta: float, mu: float,
+                                outcome: str) -> None:
+    p = SliderParams(**SLIDER, theta_a_deg=theta, delta_theta_deg=0.0, slider_friction=mu)
+    s, series = glued_run(p, tmp_path)
+    assert s["outcome"] == outcome, s
+    assert s["track_depth_m"] == 0.0  # nothing gives way under it
+    if outcome == "slid":
+        # stopped at the slide criterion, counted across the periodic x boundary (x unwrapped)
+        assert p.l_star <= s["distance_d"] < p.l_star + 2.0
+        assert series.x.iloc[-1] > p.lx and series.time.iloc[-1] < p.max_time_s
+        assert (series.x.diff().dropna() > -0.1 * p.diameter_m).all()  # no jump back by lx
+    else:
+        # the speed criterion ended the run early
+        assert s["distance_d"] < 3.0 and series.time.iloc[-1] < p.max_time_s - p.stop_time_s

@@ -1,7 +1,8 @@
 """LIGGGHTS-PUBLIC adapter: render an `.in` deck, run `liggghts`, read its dump and log.
 
 Keyword mapping (one physical meaning -> LIGGGHTS; see granbench.material):
-  E      -> `youngsModulus peratomtype` (type 1 spheres, type 2 wall material)
+  E      -> `youngsModulus peratomtype` (type 1 spheres, type 2 wall material, type 3 the
+            slider plate: the grains' material, only its friction with the grains differs)
   nu     -> `poissonsRatio peratomtype`
   e      -> `coefficientRestitution peratomtypepair`
   mu     -> `coefficientFriction peratomtypepair` (sphere-sphere and sphere-wall)
@@ -10,8 +11,9 @@ Keyword mapping (one physical meaning -> LIGGGHTS; see granbench.material):
             hooke the Young's moduli written are the ones giving exactly hooke_kn / hooke_kn_wall.
   frozen -> a `fix freeze` group that is not integrated (LIGGGHTS then takes the other grain's
             mass as m* in contacts with it, as for a wall)
-Grain tables (gas, column, bed, tilt) become a `read_data` file, written at render time because
-its header holds the simulation box, which only the context knows.
+Grain tables (gas, column, bed, tilt, slider) become a `read_data` file, written at render time
+because its header holds the simulation box, which only the context knows. The slider's plate
+table becomes `create_atoms` lines (lig_plate): the plate appears only after the bed relaxed.
 """
 
 from __future__ import annotations
@@ -85,15 +87,35 @@ def derived(ctx: dict[str, Any]) -> dict[str, Any]:
     # LIGGGHTS refuses E < 5e6 Pa in SI units unless told: soft beds (and hooke's equivalent
     # moduli) are deliberate here
     out["lig_soft"] = min(out["lig_young_1"], out["lig_young_2"]) < 5e6
+    out.update(_materials(ctx, out["lig_young_1"], out["lig_young_2"]))
     out.update(_domain(ctx))
     return out
+
+
+def _materials(ctx: dict[str, Any], e1: float, e2: float) -> dict[str, Any]:
+    """Per-type lists for the property/global lines: 1 grains, 2 wall material and, in the
+    slider case, 3 the plate (the grains' E and nu; `slider_friction` with the grains, the
+    grains' rolling friction). Pair matrices are row-major, n x n."""
+    mu, mu_r = ctx["friction"], ctx["rolling_friction"]
+    young, poisson = [e1, e2], [ctx["poisson"], ctx["wall_poisson"]]
+    if ctx.get("case") == "slider":
+        young.append(e1)
+        poisson.append(ctx["poisson"])
+    n = len(young)
+    friction = [[mu] * n for _ in range(n)]
+    if n == 3:
+        # plate-wall (2-3) is never in contact and plate-plate (3-3) is excluded: grains' mu
+        friction[0][2] = friction[2][0] = ctx["slider_friction"]
+    return {"lig_ntypes": n, "lig_young": young, "lig_poisson": poisson,
+            "lig_friction": [v for row in friction for v in row],
+            "lig_rolling": [mu_r] * (n * n)}
 
 
 def _domain(ctx: dict[str, Any]) -> dict[str, Any]:
     """Simulation box, neighbour method and skin for the case."""
     lo, hi = list(map(float, ctx["box_lo"])), list(map(float, ctx["box_hi"]))
     case = ctx.get("case")
-    if case in ("bed", "tilt"):
+    if case in ("bed", "tilt", "slider"):
         d = 2.0 * float(ctx["radius"])
         walls = ctx["lateral"] == "walls"
         dom_lo = [lo[0] - d, lo[1] - d] if walls else [0.0, 0.0]
@@ -142,7 +164,10 @@ class Liggghts(Engine):
             ctx.update(grain_groups(grains))
             ctx["lig_data_file"] = DATA_FILE
             write_data_file(Path(rundir) / DATA_FILE, grains, ctx["density"],
-                            ctx["lig_dom_lo"], ctx["lig_dom_hi"])
+                            ctx["lig_dom_lo"], ctx["lig_dom_hi"], ctx["lig_ntypes"])
+        if "slider_file" in ctx:
+            ctx.update(plate_atoms(read_table(Path(rundir) / ctx["slider_file"]), ctx,
+                                   int(grains["id"].max()) if grains is not None else 0))
         return super().render(case, ctx, rundir)
 
     def _file(self, outcome: ProcessOutcome, key: str) -> str:
@@ -225,14 +250,32 @@ def grain_groups(grains: pd.DataFrame) -> dict[str, Any]:
     return out
 
 
+def plate_atoms(plate: pd.DataFrame, ctx: dict[str, Any], max_id: int) -> dict[str, Any]:
+    """The slider plate as atoms of type 3: absolute positions (slider_x0 + x, slider_y0 + y,
+    slider_z0 + z), diameters, and one density for all (the grains' density scaled so that the
+    plate weighs slider_mass; equal radii give equal point masses). create_atoms single gives
+    each new atom the next id, max_id + 1, + 2, ...: the deck sets diameters by those ids and
+    checks the plate's mass afterwards."""
+    if len(plate) == 0:
+        raise InputError("slider", "the slider table has no spheres")
+    vol = float((4.0 / 3.0 * math.pi * plate["radius"] ** 3).sum())
+    rows = [[max_id + k + 1, float(ctx["slider_x0"] + r.x), float(ctx["slider_y0"] + r.y),
+             float(ctx["slider_z0"] + r.z), 2.0 * float(r.radius)]
+            for k, r in enumerate(plate.itertuples(index=False))]
+    return {"lig_plate": rows, "lig_plate_density": float(ctx["slider_mass"]) / vol,
+            "lig_plate_first_id": max_id + 1}
+
+
 def write_data_file(path: Path, grains: pd.DataFrame, density: float, lo: list[float],
-                    hi: list[float]) -> None:
-    """LIGGGHTS data file for atom_style granular (= sphere): `id type diameter density x y z`,
+                    hi: list[float], ntypes: int = 2) -> None:
+    """LIGGGHTS data file for atom_style granular (= sphere): `id type diameter density x y z`
+    (all type 1; `ntypes` declares room for the wall and slider types),
     plus a Velocities section (`id vx vy vz wx wy wz`) when the table has velocities. Frozen
     grains start at rest whatever the table says: they never move, and a leftover settling
     speed would enter their contacts' damping for the whole run."""
     g = grains.sort_values("id")
-    lines = ["LIGGGHTS data file written by granbench", "", f"{len(g)} atoms", "2 atom types",
+    lines = ["LIGGGHTS data file written by granbench", "", f"{len(g)} atoms",
+             f"{ntypes} atom types",
              f"{lo[0]!r} {hi[0]!r} xlo xhi", f"{lo[1]!r} {hi[1]!r} ylo yhi",
              f"{lo[2]!r} {hi[2]!r} zlo zhi", "", "Atoms", ""]
     for row in g.itertuples(index=False):
