@@ -109,6 +109,15 @@ def test_tilt_run_gives_series_only(tmp_path: Path) -> None:
     assert tables["series"].theta_deg.tolist() == [15.0, 15.1]
 
 
+def test_slider_run_gives_the_plate_series(tmp_path: Path) -> None:
+    _table(tmp_path / "out_series.txt", "time x y z vx vy vz",
+           [[0.0, 0.018, 0.024, 0.028, 0, 0, 0], [0.005, 0.0181, 0.024, 0.0279, 0.02, 0, -0.04]])
+    tables = parse_rundir(tmp_path)
+    assert list(tables) == ["series"]
+    assert list(tables["series"].columns) == ["time", "x", "y", "z", "vx", "vy", "vz"]
+    assert tables["series"].vz.iloc[-1] == -0.04
+
+
 def test_bed_series_without_grains_is_an_error(tmp_path: Path) -> None:
     _table(tmp_path / "out_series.txt", "time ke", [[0.0, 1e-3]])
     with pytest.raises(YadeOutputError, match="both"):

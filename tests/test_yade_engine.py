@@ -19,6 +19,7 @@ from granbench.engines.yade import ENGINE, Yade
 from granbench.parse.yade_output import COLUMNS
 from granbench.pipeline import run_case
 from granbench.runner import RunStatus
+from granbench.verify import physics
 
 pytestmark = [
     pytest.mark.yade,
@@ -188,6 +189,34 @@ def test_signal_is_engine_crash(tmp_path: Path) -> None:
     result, _ = run_case(engine, "impact", {}, tmp_path)
     assert result.status is RunStatus.ENGINE_CRASH
     assert "SIGSEGV" in result.message
+
+
+# --- many-body cases (the verify suite checks the physics; here the table's form) -------------
+def test_gas_frames_are_synchronous_and_conserve_energy(tmp_path: Path) -> None:
+    p = physics.GasParams(steps=2000)
+    grains = physics.gas_grains(p)
+    ctx = physics.gas_context(p, grains)
+    result, tables = run_case(ENGINE, "gas", ctx, tmp_path, inputs={"grains": grains})
+    assert result.status is RunStatus.OK, result.message + "\n" + result.log_tail
+    df = tables["particles"]
+    assert sorted(df.step.unique())[:2] == [0, 20] and df.step.max() == 2000
+    first = df[df.step == 0].sort_values("id")
+    # frame 0 is the table itself: velocities at t = 0, not half a step later
+    assert first[["vx", "vy", "vz"]].to_numpy() == pytest.approx(
+        grains[["vx", "vy", "vz"]].to_numpy(), abs=1e-15)
+    assert df.time.to_numpy() == pytest.approx((df.step * ctx["dt"]).to_numpy(), rel=1e-12)
+    energy = physics.gas_energy(df, p)
+    assert abs(energy / energy.iloc[0] - 1.0).max() < 1e-4
+
+
+def test_column_settles_on_the_wall_at_the_hertz_overlaps(tmp_path: Path) -> None:
+    p = physics.ColumnParams(n_spheres=3)
+    result, tables = run_case(ENGINE, "column", physics.column_context(p), tmp_path,
+                              inputs={"grains": physics.column_grains(p)})
+    assert result.status is RunStatus.OK, result.message + "\n" + result.log_tail
+    # the wall contact too (YADE's Mindlin alone would take R* = R/2 there: 26 % more overlap)
+    assert physics.column_overlaps(tables["particles"]) == pytest.approx(
+        physics.column_expected(p), rel=1e-3)
 
 
 def test_huge_timestep_is_unstable_never_ok(tmp_path: Path) -> None:

@@ -1,11 +1,14 @@
-"""The YADE scene decks (bed, tilt) through granbench.scenes.run, against the real engine.
+"""The YADE scene decks (bed, tilt, slider) through granbench.scenes.run, against the real
+engine.
 
 Small boxes (6 x 4 x 3 grains of 6 mm, E = 5 MPa): a bed run takes ~5 s, a tilt at 20 deg/s
-~6 s. Marked `yade`; skipped when yade is not installed.
+~6 s; the slider's bigger box is described below. Marked `yade`; skipped when yade is not
+installed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -18,7 +21,8 @@ from granbench.pipeline import run_case
 from granbench.runner import RunStatus
 from granbench.scenes import bed as bed_scene
 from granbench.scenes.bed import BedParams
-from granbench.scenes.run import run_scene
+from granbench.scenes.run import prepare_bed, run_scene
+from granbench.scenes.slider import SliderParams, slider_context, slider_outcome, slider_spheres
 from granbench.scenes.tilt import TiltParams
 
 pytestmark = [
@@ -104,3 +108,84 @@ def test_tilt_avalanches_between_15_and_40_deg_and_reruns_identically(
     assert second.summary["bed_reused"] is True
     assert second.summary["theta_a_deg"] == theta
     pd.testing.assert_frame_equal(second.tables["series"], series)
+
+
+# --- slider ------------------------------------------------------------------------------------
+# One bed for every slider test (theta, P*, friction are not bed parameters: same bed key).
+# 12 x 8 d, ~390 grains, a 36-sphere Sigma* = 9 plate: the bed takes ~13 s, a free slider run
+# ~13 s, a run on glued grains ~2 s.
+SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6,
+              sigma_star=9.0, max_time_s=0.5)
+
+
+@pytest.fixture(scope="module")
+def slider_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("slider-cache")
+
+
+@pytest.fixture
+def shared(slider_cache: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("GRANBENCH_CACHE", str(slider_cache))
+    return slider_cache
+
+
+def check_series(series: pd.DataFrame, p: SliderParams) -> None:
+    assert list(series.columns) == ["time", "x", "y", "z", "vx", "vy", "vz"]
+    first = series.iloc[0]
+    # created at rest at the context's place (x0 = lx / 4, y0 = ly / 2), time from creation
+    assert first.time == 0.0 and (first.vx, first.vy, first.vz) == (0.0, 0.0, 0.0)
+    assert first.x == pytest.approx(0.25 * p.lx) and first.y == pytest.approx(0.5 * p.ly)
+    assert series.time.iloc[-1] <= p.max_time_s + 1.01 * p.dt  # steps = ceil(max_time / dt)
+
+
+def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> None:
+    p = SliderParams(**SLIDER, theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0)
+    r = run_scene("slider", ENGINE, p, tmp_path, timeout_s=300)
+    assert r.run.ok, r.run.message + "\n" + r.run.log_tail
+    s = r.summary
+    assert s["theta_deg"] == pytest.approx(10.0) and s["outcome"] == "stopped"
+    # measured: 0.48 d, then it rattles in place at ~0.3 mm/s (the speed criterion's 0.3 mm/s
+    # is not held for 0.05 s, so it runs to max_time)
+    assert 0.0 <= s["distance_d"] < 2.0
+    # the 19x-dense plate (P* = 5) presses into the soft bed: a track (0.3 d), less than a grain
+    assert 0.0 < s["track_depth_m"] < p.diameter_m
+    check_series(r.tables["series"], p)
+
+
+def glued_run(p: SliderParams, out: Path) -> tuple[dict, pd.DataFrame]:
+    """The prepared bed with every grain frozen ('glued grains'): only the plate moves."""
+    prepared = prepare_bed(ENGINE, p, out, 300)
+    assert prepared.run.ok, prepared.run.message
+    bed = prepared.tables["bed"].assign(frozen=1)
+    surface = prepared.summary["surface_height_m"]
+    run, tables = run_case(ENGINE, "slider", slider_context(p, bed, surface), out / "slider",
+                           300, params=dataclasses.asdict(p),
+                           inputs={"grains": bed, "slider": slider_spheres(p)})
+    assert run.ok, run.message + "\n" + run.log_tail
+    check_series(tables["series"], p)
+    return slider_outcome(tables["series"], p, surface), tables["series"]
+
+
+@pytest.mark.parametrize("theta, mu, outcome", [
+    # tan(30 deg) = 0.58 > mu = 0.40, yet it stops (after 0.3 d): the plate's d/4 spheres sit in
+    # the hollows between the glued d/2 grains and must climb out of them. Measured: stopped
+    # after 6 d at 40 deg and 3.6 d at 45 deg, slid from 50 deg (LIGGGHTS: the same picture)
+    (30.0, 0.40, "stopped"),
+    (55.0, 0.40, "slid"),
+    # without friction the same roughness does not hold it at 30 deg
+    (30.0, 0.0, "slid"),
+])
+def test_slider_on_glued_grains(shared: Path, tmp_path: Path, theta: float, mu: float,
+                                outcome: str) -> None:
+    p = SliderParams(**SLIDER, theta_a_deg=theta, delta_theta_deg=0.0, slider_friction=mu)
+    s, series = glued_run(p, tmp_path)
+    assert s["outcome"] == outcome, s
+    assert s["track_depth_m"] == 0.0  # nothing gives way under it
+    if outcome == "slid":
+        # stopped at the slide criterion, counted across the periodic x boundary (x unwrapped)
+        assert p.l_star <= s["distance_d"] < p.l_star + 2.0
+        assert series.x.iloc[-1] > p.lx and series.time.iloc[-1] < p.max_time_s
+        assert (series.x.diff().dropna() > -0.1 * p.diameter_m).all()  # no jump back by lx
+    else:
+        # the speed criterion ended the run early
+        assert s["distance_d"] < 3.0 and series.time.iloc[-1] < p.max_time_s - p.stop_time_s

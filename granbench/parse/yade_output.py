@@ -13,7 +13,9 @@ part of it).
 
 Scenes write the same kind of text (one `# col ...` header, numbers): out_grains.txt
 `# id x y z vx vy vz radius` (bed: final state, x y wrapped into the box when periodic) and
-out_series.txt `# time ke` (bed) or `# time theta_deg ke surface_disp` (tilt).
+out_series.txt `# time ke` (bed), `# time theta_deg ke surface_disp` (tilt) or
+`# time x y z vx vy vz` (slider: the plate's centre of mass, x unwrapped, time from the plate's
+creation).
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ COLUMNS = ("step", "time", "id", "x", "y", "z", "vx", "vy", "vz", "wx", "wy", "w
 FILENAME = "particles.txt"
 GRAINS_FILE, GRAINS_COLUMNS = "out_grains.txt", ("id", "x", "y", "z", "vx", "vy", "vz", "radius")
 SERIES_FILE = "out_series.txt"
-SERIES_COLUMNS = (("time", "ke"), ("time", "theta_deg", "ke", "surface_disp"))
+SERIES_COLUMNS = (("time", "ke"), ("time", "theta_deg", "ke", "surface_disp"),
+                  ("time", "x", "y", "z", "vx", "vy", "vz"))
 
 
 class YadeOutputError(GranbenchError):
