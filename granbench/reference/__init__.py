@@ -6,6 +6,7 @@ Modules, one job each:
   vec         component-major vector helpers shared by 2D and 3D
   neighbours  cell-list neighbour search with a skin, periodic axes, history transfer
   walls       plane walls with their own material
+  fused2d     2D pairs and walls in one batch (the same law; fewer numpy passes)
   rigid       rigid bodies made of several spheres
   integrate   velocity Verlet (the scheme of LIGGGHTS nve/sphere)
   simulation  the time loop, stability checks and frame recording

@@ -2,6 +2,7 @@
 
 One step costs a fixed number of whole-array numpy operations on the touching pairs; there is
 no Python loop over particles or contacts (only over the few walls and rigid bodies).
+In 2D the pairs and the walls go through granbench.reference.fused2d in one batch.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granbench.reference import integrate, tiny
+from granbench.reference import fused2d, integrate, tiny
 from granbench.reference.contacts import ContactLaw, contact_forces
 from granbench.reference.neighbours import NeighbourList
 from granbench.reference.particles import Particles
@@ -72,6 +73,10 @@ class Simulation:
         # scalar contact path (granbench.reference.tiny) where numpy's per-call cost dominates
         self.all_pairs = p.n <= ALL_PAIRS_N
         self.scalar = d == 3
+        # 2D: pairs and walls in one batch (granbench.reference.fused2d)
+        self.fused = (fused2d.Fused2D(pair_law.model)
+                      if fused2d.applies(d, pair_law, [g.law for g in self.wall_groups])
+                      else None)
         self._plen = [float(self.nl.length[k]) if self.periodic[k] else None for k in range(d)]
         self.time, self.nstep = 0.0, 0
         self.frames: list[dict[str, np.ndarray]] = []
@@ -103,6 +108,9 @@ class Simulation:
         self.ri, self.rj = r[nl.pi], r[nl.pj]
         self.reff = self.ri * self.rj / self.rsum
         self.meff = 1.0 / (self.inv_cm[nl.pi] + self.inv_cm[nl.pj])
+        if self.fused is not None:
+            self.shear = self.fused.build(nl.pi, nl.pj, self.law, self.reff, self.meff,
+                                          self.shear, self.wall_groups, r, self.wall_meff)
 
     def unwrapped_x(self, k: int) -> np.ndarray:
         """Component k of the positions with periodic wraps undone."""
@@ -117,6 +125,13 @@ class Simulation:
         p = self.p
         f = p.ext_force + self.gravity_at(self.time)[:, None] * self.mass_g
         t = np.zeros_like(p.w)
+        if self.fused is not None:
+            dn, self._wall_overlap = self.fused.forces(
+                self.state, self.dt, f, t,
+                self.nl.minimum_image if self.periodic.any() else None)
+            self._touch = (self.nl.pi, self.nl.pj, dn)
+            self.f, self.t = f, t
+            return
         self._pair_forces(f, t)
         wo = 0.0
         for w in self.wall_groups:
