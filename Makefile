@@ -1,9 +1,9 @@
-# granbench: make setup | test | verify | bench | lint
+# granbench: make setup | demo | test | verify | bench | lint
 PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade
 
-.PHONY: setup engines install test unit verify lint bench clean
+.PHONY: setup engines install test unit verify lint bench demo clean
 
 setup: engines install
 
@@ -21,6 +21,11 @@ engines:
 
 install:
 	$(PIP) install -q ".[test]"
+
+# The README's main job: a quick stability diagram (studies/quick.toml) and its report.
+demo:
+	$(PYTHON) -m granbench run studies/quick.toml
+	$(PYTHON) -m granbench report results/quick
 
 # The README's test command: lint, unit and engine tests, then the verification suite.
 test: lint unit verify

@@ -56,6 +56,20 @@ def build_parser() -> argparse.ArgumentParser:
     pa = sub.add_parser("params", help="list a case's parameters, units and allowed ranges")
     pa.add_argument("case")
 
+    st = sub.add_parser("run", help="run a study file (grid x packings), resumable")
+    st.add_argument("study", type=Path, help="a study TOML file, e.g. studies/quick.toml")
+    st.add_argument("--engine", help="override the study's engine")
+    st.add_argument("--workers", type=int, help="parallel runs (default: number of cores)")
+    st.add_argument("--out", help="study directory (default: the study's `out`)")
+    st.add_argument("--retry-failed", action="store_true", help="run failed runs again")
+    st.add_argument("--dry-run", action="store_true", help="validate and list, run nothing")
+    st.add_argument("--timeout", type=float, default=3600.0, help="wall-clock limit per run [s]")
+
+    ss = sub.add_parser("status", help="done / failed counts of a study directory")
+    ss.add_argument("dir", type=Path)
+    rp = sub.add_parser("report", help="figures and an HTML page from a study directory")
+    rp.add_argument("dir", type=Path)
+
     v = sub.add_parser("verify", help="run the contact-level verification cases")
     v.add_argument("--engine", action="append", help="engine to verify (repeatable); "
                    "default: every engine that is installed")
@@ -161,8 +175,58 @@ def cmd_verify(args) -> int:
     return 1 if failed else 0
 
 
+def cmd_run(args) -> int:
+    from granbench.study import execute, spec
+
+    study = spec.load(args.study, engine=args.engine, out=args.out)
+    if args.workers is not None and args.workers < 1:
+        raise InputError("--workers", f"expected an integer >= 1, got {args.workers}")
+    n = len(study.points())
+    if args.dry_run:
+        print(f"{study.name}: {study.scene} on {study.engine}, {n} grid points x "
+              f"{study.repeats} packings = {n * study.repeats} runs"
+              + (f" + {study.repeats} tilt runs" if study.theta_a == "tilt" else "")
+              + f" -> {study.out}")
+        for point in study.points():
+            print("  " + ", ".join(f"{k}={v}" for k, v in point.items()))
+        return 0
+    counts = execute.run_study(study, args.workers, args.retry_failed, args.timeout)
+    print(f"{counts.get('ok', 0)} ok, {counts.get('failed', 0)} failed -> {study.out}")
+    return 0
+
+
+def _study_dir(path: Path) -> Path:
+    if not (path / "study.json").exists():
+        raise InputError("DIR", f"{str(path)!r} is not a study directory (no study.json)")
+    return path
+
+
+def cmd_status(args) -> int:
+    from granbench.study.execute import status_counts
+    from granbench.study.store import Store
+
+    store = Store(_study_dir(args.dir))
+    spec = json.loads((args.dir / "study.json").read_text())
+    n_points = 1
+    for values in spec["grid"].values():
+        n_points *= len(values)
+    expected = spec["repeats"] * (n_points + (spec["theta_a"] == "tilt"))
+    c = status_counts(store)
+    done = c.get("ok", 0) + c.get("failed", 0)
+    print(f"done {c.get('ok', 0)}  failed {c.get('failed', 0)}  pending {max(0, expected - done)}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from granbench.study.report import write_report
+
+    print(write_report(_study_dir(args.dir)))
+    return 0
+
+
 COMMANDS = {"doctor": cmd_doctor, "render": cmd_render, "params": cmd_params,
-            "verify": cmd_verify, "run-scene": cmd_run_scene}
+            "verify": cmd_verify, "run-scene": cmd_run_scene, "run": cmd_run,
+            "status": cmd_status, "report": cmd_report}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,129 @@
+"""Study files (TOML): what to run, validated before anything runs.
+
+    [study]
+    name = "quick"
+    scene = "slider"            # the scene swept
+    engine = "auto"             # liggghts when installed, else reference; or a name
+    repeats = 4                 # packings (seeds 0 .. repeats-1)
+    theta_a = "tilt"            # avalanche angle per packing from the tilt scene, or a number
+    [fixed]                     # scene parameters shared by every run
+    length_d = 12.0
+    [grid]                      # lists of values; every combination is a grid point
+    delta_theta_deg = [2.0, 4.0]
+    p_star = [0.3, 1.0]
+    [tilt]                      # settings of the tilt runs that measure theta_a (optional)
+    rate_deg_s = 20.0
+
+Every error names the file and the key, in one line.
+"""
+
+from __future__ import annotations
+
+import itertools
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from granbench import catalog
+from granbench.engines import ENGINES, get_engine
+from granbench.errors import InputError
+from granbench.params import fields_of, with_overrides
+from granbench.scenes.bed import BedParams
+from granbench.scenes.tilt import TiltParams
+
+STUDY_KEYS = {"name", "scene", "engine", "repeats", "theta_a", "out"}
+SWEEPABLE_SCENES = ("slider",)
+
+
+@dataclass(frozen=True)
+class Study:
+    path: str
+    name: str
+    scene: str
+    engine: str
+    repeats: int
+    theta_a: str | float
+    out: str
+    fixed: dict[str, Any] = field(default_factory=dict)
+    grid: dict[str, list[Any]] = field(default_factory=dict)
+    tilt: dict[str, Any] = field(default_factory=dict)
+
+    def points(self) -> list[dict[str, Any]]:
+        keys = sorted(self.grid)
+        return [dict(zip(keys, values, strict=True))
+                for values in itertools.product(*(self.grid[k] for k in keys))]
+
+
+def default_engine() -> str:
+    return "liggghts" if get_engine("liggghts").locate() else "reference"
+
+
+def _err(path: Path, key: str, message: str) -> InputError:
+    return InputError(f"{path.name}: {key}", message)
+
+
+def load(path: Path, engine: str | None = None, out: str | None = None) -> Study:
+    try:
+        doc = tomllib.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise InputError("STUDY", f"no such file {str(path)!r}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path.name}", f"not valid TOML: {exc}") from exc
+    extra = set(doc) - {"study", "fixed", "grid", "tilt"}
+    if extra:
+        raise _err(path, sorted(extra)[0], "unknown table; allowed: study, fixed, grid, tilt")
+    head = doc.get("study", {})
+    for key in head:
+        if key not in STUDY_KEYS:
+            raise _err(path, f"study.{key}", "unknown key; allowed: "
+                       + ", ".join(sorted(STUDY_KEYS)))
+    scene = head.get("scene", "slider")
+    if scene not in SWEEPABLE_SCENES:
+        raise _err(path, "study.scene", f"{scene!r} is not allowed; one of "
+                   + ", ".join(SWEEPABLE_SCENES))
+    eng = engine or head.get("engine", "auto")
+    if eng == "auto":
+        eng = default_engine()
+    if eng not in ENGINES:
+        raise _err(path, "study.engine", f"{eng!r} is not allowed; one of auto, "
+                   + ", ".join(ENGINES))
+    repeats = head.get("repeats", 4)
+    if not isinstance(repeats, int) or isinstance(repeats, bool) or not 1 <= repeats <= 10000:
+        raise _err(path, "study.repeats", f"expected an integer in [1, 10000], got {repeats!r}")
+    theta_a = head.get("theta_a", "tilt")
+    if theta_a != "tilt" and (isinstance(theta_a, bool) or not isinstance(theta_a, int | float)
+                              or not 1.0 <= theta_a <= 89.0):
+        raise _err(path, "study.theta_a", f"expected \"tilt\" or a number in [1, 89] deg, "
+                   f"got {theta_a!r}")
+    fixed, grid, tilt = doc.get("fixed", {}), doc.get("grid", {}), doc.get("tilt", {})
+    bed_names = set(fields_of(BedParams))
+    for key in tilt:
+        if key not in fields_of(TiltParams) or key in bed_names:
+            raise _err(path, f"tilt.{key}", "not a tilt setting; allowed: " + ", ".join(
+                sorted(set(fields_of(TiltParams)) - bed_names)))
+    known = fields_of(catalog.entry(scene).params_type)
+    for table, keys in (("fixed", fixed), ("grid", grid)):
+        for key in keys:
+            if key not in known or key in ("seed", "theta_a_deg"):
+                raise _err(path, f"{table}.{key}", f"not a {scene} parameter to set here; "
+                           "see `granbench params " + scene + "`")
+    if not grid:
+        raise _err(path, "grid", "empty grid: give at least one parameter with a list of values")
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise _err(path, f"grid.{key}", "expected a non-empty list of values")
+    study = Study(str(path), head.get("name", path.stem), scene, eng, repeats, theta_a,
+                  out or head.get("out", f"results/{path.stem}"), fixed, grid, tilt)
+    try:
+        with_overrides(TiltParams(), tilt)
+    except InputError as exc:
+        raise _err(path, f"tilt.{exc.field}", exc.message) from None
+    # every grid point must be a valid parameter set (nothing runs otherwise)
+    theta_probe = {} if theta_a == "tilt" else {"theta_a_deg": theta_a}
+    for point in study.points():
+        try:
+            catalog.params_for(scene, {**fixed, **point, **theta_probe})
+        except InputError as exc:
+            raise _err(path, exc.field, exc.message) from None
+    return study
