@@ -42,36 +42,12 @@ class YadeOutputError(GranbenchError):
 
 def read_particles(path: Path) -> pd.DataFrame:
     """particles.txt -> DataFrame with COLUMNS (step, id as int64), sorted by step then id."""
-    path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except FileNotFoundError as exc:
-        raise YadeOutputError(f"no YADE output {path}") from exc
-    if not lines or not lines[0].startswith("#"):
-        raise YadeOutputError(f"{path}: missing header line")
-    header = tuple(lines[0].lstrip("#").split())
-    if header != COLUMNS:
-        raise YadeOutputError(f"{path}: header {' '.join(header)!r}, expected "
-                              f"{' '.join(COLUMNS)!r}")
-    body = [ln for ln in lines[1:] if ln.strip()]
-    if not body:
-        raise YadeOutputError(f"{path}: no frames")
-    try:
-        data = np.loadtxt(body, ndmin=2)
-    except ValueError as exc:
-        raise YadeOutputError(f"{path}: unreadable row ({exc})") from exc
-    if data.shape[1] != len(COLUMNS):
-        raise YadeOutputError(f"{path}: {data.shape[1]} columns, expected {len(COLUMNS)}")
-    if not np.isfinite(data).all():
-        raise YadeOutputError(f"{path}: non-finite values")
-    df = pd.DataFrame(data, columns=list(COLUMNS))
-    for col in ("step", "id"):
-        df[col] = df[col].round().astype("int64")
+    df = read_table(path, (COLUMNS,), ints=("step", "id"), what="frames")
     return df.sort_values(["step", "id"], kind="stable").reset_index(drop=True)
 
 
-def read_table(path: Path, allowed: tuple[tuple[str, ...], ...], ints: tuple[str, ...] = ()
-               ) -> pd.DataFrame:
+def read_table(path: Path, allowed: tuple[tuple[str, ...], ...], ints: tuple[str, ...] = (),
+               what: str = "rows") -> pd.DataFrame:
     """A `# col col ...` text table whose header is one of `allowed`; at least one row."""
     path = Path(path)
     try:
@@ -86,7 +62,7 @@ def read_table(path: Path, allowed: tuple[tuple[str, ...], ...], ints: tuple[str
                               f"{[' '.join(a) for a in allowed]}")
     body = [ln for ln in lines[1:] if ln.strip()]
     if not body:
-        raise YadeOutputError(f"{path}: no rows")
+        raise YadeOutputError(f"{path}: no {what}")
     try:
         data = np.loadtxt(body, ndmin=2)
     except ValueError as exc:
