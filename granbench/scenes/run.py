@@ -113,6 +113,8 @@ def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float
 def _run_slider(engine: Engine, p: slider_scene.SliderParams, bed: pd.DataFrame,
                 surface: float, prepared: SceneResult, outdir: Path, timeout_s: float
                 ) -> SceneResult:
+    if p.glued:
+        bed = bed.assign(frozen=True)
     ctx = slider_scene.slider_context(p, bed, surface)
     inputs = {"grains": bed, "slider": slider_scene.slider_spheres(p)}
     run, tables = run_case(engine, "slider", ctx, outdir / "slider", timeout_s,

@@ -48,6 +48,7 @@ class SliderParams(BedParams):
                            lo=0.0, hi=10.0)
     max_time_s: float = param(3.0, "longest followed time", unit="s", lo=1e-3, hi=100.0)
     gap_d: float = param(0.05, "deposition gap above the surface (in d)", lo=0.0, hi=2.0)
+    glued: bool = param(False, "freeze every grain (the paper's glued-bead friction test)")
 
     @property
     def theta_deg(self) -> float:
