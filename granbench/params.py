@@ -46,6 +46,8 @@ def allowed(f: dataclasses.Field) -> str:
     m = f.metadata
     if m.get("choices"):
         return "one of " + ", ".join(m["choices"])
+    if _base_type(f) is bool:
+        return "true or false"
     lo, hi = m.get("lo"), m.get("hi")
     kind = "an integer" if _base_type(f) is int else "a number"
     if lo is None and hi is None:
