@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import math
 from pathlib import Path
 
 import matplotlib.pyplot as plt  # without a display matplotlib falls back to Agg
@@ -12,13 +13,18 @@ import numpy as np
 import pandas as pd
 from matplotlib.ticker import FuncFormatter
 
+from granbench.scenes.slider import SliderParams
+from granbench.study import rim
 from granbench.study.analysis import sliding_probability
 from granbench.study.store import Store
 
 
-def diagram(phi: pd.DataFrame, keys: list[str], title: str, path: Path) -> Path:
+def diagram(phi: pd.DataFrame, keys: list[str], title: str, path: Path,
+            theta_a: float | None = None, l_over_d: float | None = None,
+            mu_slider: float | None = None) -> Path:
     """Sliding probability in the (Delta-theta, P*) plane (P* on a log axis) with
-    iso-probability curves; a phi(x) curve when the grid has one parameter."""
+    iso-probability curves, the rim model's arrest curve and the Amontons-Coulomb limit when
+    theta_a is known; a phi(x) curve when the grid has one parameter."""
     fig, ax = plt.subplots(figsize=(6.0, 4.5), dpi=120)
     if set(keys) >= {"delta_theta_deg", "p_star"}:
         # iso-probability curves interpolated in (Delta-theta, log10 P*): the axis is drawn in
@@ -31,6 +37,15 @@ def diagram(phi: pd.DataFrame, keys: list[str], title: str, path: Path) -> Path:
             z = np.ma.masked_invalid(grid.to_numpy(float))
             cs = ax.contour(xs, ys, z, levels=[0.2, 0.4, 0.6, 0.8], colors="k", linewidths=1.0)
             ax.clabel(cs, fmt="%.1f", fontsize=8)
+        if theta_a is not None and l_over_d is not None:
+            dts = np.linspace(max(0.05, xs.min()), max(xs.max(), 0.1), 100)
+            arrest = [rim.arrest_p_star(theta_a - t, theta_a, l_over_d) for t in dts]
+            ax.plot(dts, np.log10(arrest), "r--", lw=1.2,
+                    label=f"rim arrest (paper, L/d = {l_over_d:.1f})")
+            if mu_slider is not None and math.degrees(math.atan(mu_slider)) < theta_a:
+                ax.axvline(theta_a - math.degrees(math.atan(mu_slider)), color="grey", ls=":",
+                           label=f"Amontons-Coulomb, mu = {mu_slider:g}")
+            ax.legend(fontsize=7, loc="lower right")
         ax.set_yticks(ys)  # the grid's own P* values, labelled in P*
         ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{10 ** v:.3g}"))
         ax.margins(0.08)
@@ -65,7 +80,13 @@ def write_report(root: Path) -> Path:
     versions = ", ".join(sorted({v for v in runs.engine_version if v}))
     title = f"{spec['name']}: {spec['scene']} on {engine} ({versions}), " \
             f"{spec['repeats']} packings"
-    png = diagram(phi, keys, title, out / "diagram.png")
+    tilts_ok = tilts[tilts.status == "ok"] if len(tilts) else tilts
+    theta_a = float(tilts_ok.theta_a_deg.mean()) if len(tilts_ok) else (
+        float(spec["theta_a"]) if spec["theta_a"] != "tilt" else None)
+    defaults = SliderParams()
+    sigma = float(spec["fixed"].get("sigma_star", defaults.sigma_star))
+    mu = float(spec["fixed"].get("slider_friction", defaults.slider_friction))
+    png = diagram(phi, keys, title, out / "diagram.png", theta_a, math.sqrt(sigma), mu)
     img = base64.b64encode(png.read_bytes()).decode()
     wall = float(runs.wall_s.sum() + (tilts.wall_s.sum() if len(tilts) else 0.0))
     theta = ""
