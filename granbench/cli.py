@@ -70,6 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="figures and an HTML page from a study directory")
     rp.add_argument("dir", type=Path)
 
+    ex = sub.add_parser("export", help="a study's runs as one tidy CSV table")
+    ex.add_argument("dir", type=Path)
+    ex.add_argument("--csv", required=True, type=Path, help="output file")
+
     v = sub.add_parser("verify", help="run the contact-level verification cases")
     v.add_argument("--engine", action="append", help="engine to verify (repeatable); "
                    "default: every engine that is installed")
@@ -224,9 +228,24 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    import pandas as pd
+
+    from granbench.study.store import Store
+
+    store = Store(_study_dir(args.dir))
+    spec = json.loads((args.dir / "study.json").read_text())
+    tables = [store.table(kind).assign(kind=kind) for kind in (spec["scene"], "tilt")]
+    table = pd.concat([t for t in tables if len(t)], ignore_index=True)
+    args.csv.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.csv, index=False)
+    print(f"{len(table)} runs -> {args.csv}")
+    return 0
+
+
 COMMANDS = {"doctor": cmd_doctor, "render": cmd_render, "params": cmd_params,
             "verify": cmd_verify, "run-scene": cmd_run_scene, "run": cmd_run,
-            "status": cmd_status, "report": cmd_report}
+            "status": cmd_status, "report": cmd_report, "export": cmd_export}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import h5py
+import pandas as pd
 import pytest
 
 from granbench.errors import InputError
@@ -128,6 +129,10 @@ def test_resume_after_kill_and_lock(tmp_path):
     assert status.communicate(timeout=60)[0].strip() == "done 4  failed 0  pending 0"
     report = run_cli(["report", str(out)], tmp_path)
     assert report.communicate(timeout=120)[0].strip().endswith("index.html")
+    export = run_cli(["export", str(out), "--csv", str(tmp_path / "runs.csv")], tmp_path)
+    assert export.communicate(timeout=60)[0].strip().startswith("4 runs")
+    runs = pd.read_csv(tmp_path / "runs.csv")
+    assert set(runs.outcome) <= {"slid", "stopped"} and set(runs.p_star) == {0.2, 5.0}
     page = (out / "report" / "index.html").read_text()
     assert "data:image/png;base64," in page and "Sliding probability" in page
     assert (out / "report" / "diagram.png").stat().st_size > 10_000
