@@ -1,4 +1,4 @@
-"""Reference DEM scenes `bed` and `tilt` end to end through granbench.scenes.run.run_scene
+"""Reference DEM scenes `bed`, `tilt` and `slider` end to end through granbench.scenes.run.run_scene
 (grains table in, deck, subprocess, tables parsed by Reference.parse), on a small box.
 
 depth_d = 4: granbench measures the packing fraction between 1.5 d and h - 1.5 d, which is
@@ -8,6 +8,7 @@ empty for a 3 d bed. The tilt runs at 20 deg/s (quasi-static for a 4 d bed: its 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pandas as pd
@@ -15,9 +16,11 @@ import pytest
 
 from granbench.engines.reference import ENGINE
 from granbench.params import validate
+from granbench.pipeline import run_case
 from granbench.runner import RunStatus
 from granbench.scenes import run as scene_run
 from granbench.scenes.bed import BedParams
+from granbench.scenes.slider import SliderParams, slider_context, slider_outcome, slider_spheres
 from granbench.scenes.tilt import TiltParams
 
 SMALL = dict(length_d=6.0, width_d=4.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6)
@@ -76,3 +79,91 @@ def test_tilt_avalanche_angle_is_deterministic(cache, monkeypatch):
     assert not again.summary["bed_reused"]
     assert again.summary["theta_a_deg"] == theta
     pd.testing.assert_frame_equal(again.tables["series"], series)
+
+
+# --- slider -------------------------------------------------------------------------------------
+# The LIGGGHTS/YADE slider tests' small case: 12 x 8 d, ~380 grains (depth 4 d), a 36-sphere
+# Sigma* = 9 plate, 0.5 s at most. One bed for every slider test (theta, P* and friction are
+# not bed parameters: the same bed key); preparing it takes ~25 s, a run on glued grains 3-6 s,
+# the free heavy plate ~13 s (it runs to max_time: see below).
+SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6,
+              sigma_star=9.0, max_time_s=0.5)
+
+
+@pytest.fixture(scope="module")
+def slider_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("slider-cache")
+
+
+@pytest.fixture
+def shared(slider_cache, monkeypatch):
+    monkeypatch.setenv("GRANBENCH_CACHE", str(slider_cache))
+    return slider_cache
+
+
+def check_series(series: pd.DataFrame, p: SliderParams) -> None:
+    assert list(series.columns) == ["time", "x", "y", "z", "vx", "vy", "vz"]
+    first = series.iloc[0]
+    # created at rest at the context's place (x0 = lx / 4, y0 = ly / 2), time from creation
+    assert first.time == 0.0 and (first.vx, first.vy, first.vz) == (0.0, 0.0, 0.0)
+    assert first.x == pytest.approx(0.25 * p.lx) and first.y == pytest.approx(0.5 * p.ly)
+    assert series.time.iloc[-1] <= p.max_time_s + 1.01 * p.dt  # steps = ceil(max_time / dt)
+
+
+def test_heavy_slider_stops_on_a_gentle_slope(shared, tmp_path):
+    p = validate(SliderParams(**SLIDER, theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0))
+    r = scene_run.run_scene("slider", ENGINE, p, tmp_path, timeout_s=300)
+    assert r.run.status is RunStatus.OK, (r.run.message, r.run.log_tail)
+    s = r.summary
+    print(f"heavy slider: {s['outcome']} after {s['distance_d']:.2f} d, track "
+          f"{s['track_depth_m'] / p.diameter_m:.2f} d, {r.run.wall_s:.1f} s")
+    assert s["theta_deg"] == pytest.approx(10.0) and s["outcome"] == "stopped"
+    # measured: 0.73 d, then it rattles in place with the bed's grains (never held below the
+    # stop speed for stop_time: the run ends at max_time, as in LIGGGHTS and YADE)
+    assert 0.0 <= s["distance_d"] < 2.0
+    # the 19x-dense plate (P* = 5) presses into the soft bed: a track (0.35 d), less than a grain
+    assert 0.0 < s["track_depth_m"] < p.diameter_m
+    check_series(r.tables["series"], p)
+
+
+def glued_run(p: SliderParams, out) -> tuple[dict, pd.DataFrame]:
+    """The prepared bed with every grain frozen ('glued grains'): only the plate moves."""
+    prepared = scene_run.prepare_bed(ENGINE, p, out, 300)
+    assert prepared.run.ok, prepared.run.message
+    bed = prepared.tables["bed"].assign(frozen=1)
+    surface = prepared.summary["surface_height_m"]
+    run, tables = run_case(ENGINE, "slider", slider_context(p, bed, surface), out / "slider",
+                           300, params=dataclasses.asdict(p),
+                           inputs={"grains": bed, "slider": slider_spheres(p)})
+    assert run.ok, run.message + "\n" + run.log_tail
+    check_series(tables["series"], p)
+    return slider_outcome(tables["series"], p, surface), tables["series"]
+
+
+@pytest.mark.parametrize("theta, mu, outcome", [
+    # tan(30 deg) = 0.58 > mu = 0.40, yet it stops (after 0.5 d): the plate's d/4 spheres sit in
+    # the hollows between the glued grains and must climb out of them (LIGGGHTS, YADE: the same)
+    (30.0, 0.40, "stopped"),
+    # slides, but near the edge: on the 3 d deep bed the reference plate hit a bump after 3.8 d,
+    # pitched up and stayed; LIGGGHTS on that same bed followed the reference's track to
+    # 0.1 mm for 0.14 s, hit the same bump and got away
+    (55.0, 0.40, "slid"),
+    # without friction the same roughness does not hold it at 30 deg
+    (30.0, 0.0, "slid"),
+])
+def test_slider_on_glued_grains(shared, tmp_path, theta, mu, outcome):
+    p = validate(SliderParams(**SLIDER, theta_a_deg=theta, delta_theta_deg=0.0,
+                              slider_friction=mu))
+    s, series = glued_run(p, tmp_path)
+    print(f"glued ({theta:g} deg, mu {mu:g}): {s['outcome']} after {s['distance_d']:.2f} d "
+          f"in {series.time.iloc[-1]:.3f} s")
+    assert s["outcome"] == outcome, s
+    assert s["track_depth_m"] == 0.0  # nothing gives way under it
+    if outcome == "slid":
+        # stopped at the slide criterion, counted across the periodic x boundary (x unwrapped)
+        assert p.l_star <= s["distance_d"] < p.l_star + 2.0
+        assert series.x.iloc[-1] > p.lx and series.time.iloc[-1] < p.max_time_s
+        assert (series.x.diff().dropna() > -0.1 * p.diameter_m).all()  # no jump back by lx
+    else:
+        # on glued grains nothing jitters: the speed criterion ends the run early
+        assert s["distance_d"] < 3.0 and series.time.iloc[-1] < p.max_time_s - p.stop_time_s

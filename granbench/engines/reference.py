@@ -1,10 +1,10 @@
 """The reference engine: granbench's own numpy DEM (granbench.reference), run like the others.
 
 Its deck is the validated context itself, written as JSON (no template: the reference reads
-numbers, not commands). Input tables (grains) use the base class's `grains.txt` format, read by
-column name (granbench.reference.inputs). It is launched as a subprocess,
-`python -m granbench.reference deck.json`, so timeouts and the GRANBENCH_STATUS protocol work
-exactly as for LIGGGHTS/YADE.
+numbers, not commands). Input tables (grains, the slider plate) use the base class's
+`<name>.txt` format, read by column name (granbench.reference.inputs). It is launched as a
+subprocess, `python -m granbench.reference deck.json`, so timeouts and the GRANBENCH_STATUS
+protocol work exactly as for LIGGGHTS/YADE.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ class Reference(Engine):
         return [found.path if a in ("python3", self.descriptor.binary) else a for a in argv]
 
     def parse(self, rundir: Path) -> dict[str, pd.DataFrame]:
-        """particles (verification cases), grains + series (bed), series (tilt): which
+        """particles (verification cases), grains + series (bed), series (tilt, slider): which
         tables a run wrote follows from the case named in its deck."""
         rundir = Path(rundir)
         case = json.loads((rundir / self.descriptor.deck_name).read_text()).get("case")
@@ -90,6 +90,8 @@ class Reference(Engine):
                     for name, cols in output.SCENE_TABLES.items()}
         if case == "tilt":
             return {"series": output.read_named(rundir, "series", output.TILT_SERIES)}
+        if case == "slider":
+            return {"series": output.read_named(rundir, "series", output.SLIDER_SERIES)}
         return {"particles": output.read_table(rundir)}
 
 

@@ -2,7 +2,8 @@
 
 Modules, one job each:
   particles   particle state (3D spheres or 2D disks), masses and inertias
-  contacts    contact laws (Hooke, Hertz-Mindlin as LIGGGHTS writes them, epsd2 rolling)
+  contacts    contact laws (Hooke, Hertz-Mindlin as LIGGGHTS writes them, epsd2 rolling;
+              optional friction per contact, for pairs of particle kinds)
   vec         component-major vector helpers shared by 2D and 3D
   neighbours  cell-list neighbour search with a skin, periodic axes, history transfer
   walls       plane walls with their own material
@@ -14,7 +15,8 @@ Modules, one job each:
   tiny        the same contact law on Python floats, for systems of a few particles
   cases       the verification cases impact, incline, gas, column from a contract context
   scenes      the scenes bed and tilt (grains table, lateral periodic/walls, early stops)
-  inputs      the grains input table written by the adapter
+  slider      the scene slider: a rigid plate created on the relaxed, tilted bed
+  inputs      the input tables written by the adapter (grains, slider plate)
   output      frames -> the contract's particle table; the scenes' grains/series tables
 
 Arrays are component-major, shape (dim, N): x[0] is contiguous, which keeps the per-contact

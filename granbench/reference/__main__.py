@@ -1,8 +1,8 @@
 """`python -m granbench.reference deck.json`: run one deck in the current directory.
 
 Writes the case's tables next to the deck (particles.csv for the verification cases;
-grains.csv + series.csv for `bed`, series.csv for `tilt`) and prints exactly one final line
-`GRANBENCH_STATUS ok` or `GRANBENCH_STATUS unstable <reason>`. Exit status: 0 ok,
+grains.csv + series.csv for `bed`, series.csv for `tilt` and `slider`) and prints exactly one
+final line `GRANBENCH_STATUS ok` or `GRANBENCH_STATUS unstable <reason>`. Exit status: 0 ok,
 3 unstable, 2 input error (the message on stderr starts with "reference input error:").
 """
 

@@ -102,13 +102,16 @@ def stiffness(law: ContactLaw, dn: np.ndarray, reff: np.ndarray, meff: np.ndarra
 def contact_forces(law: ContactLaw, dt: float, dn: np.ndarray, en: np.ndarray, vr: np.ndarray,
                    arm_spin: np.ndarray, reff: np.ndarray, meff: np.ndarray, shear: np.ndarray,
                    roll_spin: np.ndarray | None = None, roll: np.ndarray | None = None,
-                   touch: np.ndarray | None = None) -> ContactResult:
+                   touch: np.ndarray | None = None, friction: np.ndarray | None = None
+                   ) -> ContactResult:
     """Forces for M touching contacts. Updates `shear` (d, M) and `roll` (nw, M) in place.
 
     dn overlap (>0), en unit normal from j (or the wall) to i, vr = v_i - v_j,
     arm_spin = cri w_i + crj w_j, roll_spin = w_i - w_j (only with rolling friction).
     touch: optional mask when some entries are not in contact (dn = 0 there): they get zero
     forces; the caller resets their history.
+    friction: optional per-contact mu (M,) replacing law.friction, for pairs of particle kinds
+    with their own friction (the slider plate on grains); everything else stays the law's.
     """
     kn, kt, gn, gt = stiffness(law, dn, reff, meff, touch)
     vn = dot(vr, en)
@@ -120,7 +123,7 @@ def contact_forces(law: ContactLaw, dt: float, dn: np.ndarray, en: np.ndarray, v
     shear -= dot(shear, en) * en
     ft = -kt * shear
     ft_mag = np.sqrt(dot(ft, ft))
-    ft_max = law.friction * fn
+    ft_max = (law.friction if friction is None else friction) * fn
     slip = ft_mag > ft_max
     if slip.any():
         ratio = np.divide(ft_max, ft_mag, out=np.ones_like(ft_mag), where=slip)

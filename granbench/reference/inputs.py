@@ -16,8 +16,8 @@ from granbench.errors import InputError
 REQUIRED = ("id", "x", "y", "z", "radius")
 
 
-def read_grains(path: Path, field: str = "grains_file") -> dict[str, np.ndarray]:
-    """Columns by name, rows sorted by id (the contract's ids are 1..N)."""
+def read_columns(path: Path, field: str, required: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Columns by name, in file order."""
     try:
         with open(path) as fh:
             header = fh.readline()
@@ -32,10 +32,15 @@ def read_grains(path: Path, field: str = "grains_file") -> dict[str, np.ndarray]
     if data.shape[1] != len(names):
         raise InputError(field, f"{path}: {data.shape[1]} numbers per row but the header "
                          f"names {len(names)} columns")
-    missing = [c for c in REQUIRED if c not in names]
+    missing = [c for c in required if c not in names]
     if missing:
         raise InputError(field, f"{path}: lacks columns {', '.join(missing)}")
-    cols = {name: data[:, k].copy() for k, name in enumerate(names)}
+    return {name: data[:, k].copy() for k, name in enumerate(names)}
+
+
+def read_grains(path: Path, field: str = "grains_file") -> dict[str, np.ndarray]:
+    """Columns by name, rows sorted by id (the contract's ids are 1..N)."""
+    cols = read_columns(path, field, REQUIRED)
     order = np.argsort(cols["id"], kind="stable")
     cols = {k: v[order] for k, v in cols.items()}
     ids = cols["id"].astype(np.int64)
@@ -48,10 +53,19 @@ def read_grains(path: Path, field: str = "grains_file") -> dict[str, np.ndarray]
     return cols
 
 
-def grains_path(ctx: dict, deck_dir: Path) -> Path:
-    name = ctx.get("grains_file")
+def read_slider(path: Path, field: str = "slider_file") -> dict[str, np.ndarray]:
+    """The slider plate: x y z radius of its spheres relative to the plate centre."""
+    cols = read_columns(path, field, ("x", "y", "z", "radius"))
+    if cols["radius"].size == 0:
+        raise InputError(field, f"{path}: the plate has no spheres")
+    if (cols["radius"] <= 0).any():
+        raise InputError(field, f"{path}: radii must be > 0")
+    return cols
+
+
+def grains_path(ctx: dict, deck_dir: Path, key: str = "grains_file") -> Path:
+    name = ctx.get(key)
     if not name:
-        raise InputError("grains_file", "missing from the deck (this case reads a grains "
-                         "table)")
+        raise InputError(key, "missing from the deck (this case reads that table)")
     path = Path(name)
     return path if path.is_absolute() else deck_dir / path

@@ -21,8 +21,9 @@ from granbench.reference.rigid import RigidBody
 def inverse_masses(p: Particles) -> tuple[np.ndarray, np.ndarray]:
     """1/m and 1/I of the particles integrated on their own, 0 for the rest."""
     free = p.free
-    inv_m = np.where(free, 1.0 / p.mass, 0.0)
-    inv_i = np.where(free, 1.0 / p.inertia, 0.0)
+    # divide only where free: rigid members may be point masses (inertia 0, a slider plate)
+    inv_m = np.divide(1.0, p.mass, out=np.zeros(p.n), where=free)
+    inv_i = np.divide(1.0, p.inertia, out=np.zeros(p.n), where=free)
     return inv_m, inv_i
 
 

@@ -66,6 +66,7 @@ def read_table(rundir: Path) -> pd.DataFrame:
 SCENE_TABLES = {"grains": ("id", "x", "y", "z", "vx", "vy", "vz", "radius"),
                 "series": ("time", "ke")}
 TILT_SERIES = ("time", "theta_deg", "ke", "surface_disp")
+SLIDER_SERIES = ("time", "x", "y", "z", "vx", "vy", "vz")
 
 
 def write_named(df: pd.DataFrame, rundir: Path, name: str) -> Path:

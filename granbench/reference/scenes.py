@@ -1,5 +1,5 @@
 """Scenes `bed` and `tilt` (docs/engine-contract.md, "Scenes (bed, tilt)") from a context and
-the grains table next to the deck.
+the grains table next to the deck; `slider` (granbench.reference.slider) starts from build().
 
 Geometry: box x in [0, lx], y in [0, ly], base wall z = 0; lateral = periodic (x, y periodic
 cell) or walls (four plane walls of the wall material). No top wall. Frozen grains are never
@@ -24,7 +24,7 @@ from granbench.reference import cases
 from granbench.reference.simulation import Outcome, Simulation
 from granbench.reference.walls import PlaneWall
 
-SCENES = ("bed", "tilt")
+SCENES = ("bed", "tilt", "slider")
 REQUIRED = cases.REQUIRED + ("lateral", "lx", "ly", "lz", "grains_file")
 
 
@@ -54,12 +54,15 @@ def _walls(lateral: str, lx: float, ly: float, law) -> tuple[list[PlaneWall], li
     return walls, [False, False, False]
 
 
-def build(ctx: dict[str, Any], deck_dir: Path, gravity) -> SceneSetup:
-    cases.require(ctx, REQUIRED)
+def build(ctx: dict[str, Any], deck_dir: Path, gravity, natoms_key: str = "natoms"
+          ) -> SceneSetup:
+    """The grains table's simulation. natoms_key: the context key holding its grain count
+    (the slider's natoms also counts the plate, created later: it checks n_grains)."""
+    cases.require(ctx, REQUIRED + (natoms_key,))
     pair_law, wall_law = cases.laws(ctx)
     p, grains = cases.grains_particles(ctx, deck_dir)
-    if p.n != int(ctx["natoms"]):
-        raise InputError("natoms", f"{ctx['natoms']!r} does not match the grains table "
+    if p.n != int(ctx[natoms_key]):
+        raise InputError(natoms_key, f"{ctx[natoms_key]!r} does not match the grains table "
                          f"({p.n})")
     lx, ly = float(ctx["lx"]), float(ctx["ly"])
     walls, periodic = _walls(ctx["lateral"], lx, ly, wall_law)
@@ -75,7 +78,7 @@ def build(ctx: dict[str, Any], deck_dir: Path, gravity) -> SceneSetup:
     return SceneSetup(sim, grains, int(ctx["steps"]), max(1, int(ctx["check_every"])))
 
 
-def _step_checked(sim: Simulation) -> str:
+def step_checked(sim: Simulation) -> str:
     try:
         with np.errstate(all="ignore"):
             sim.step()
@@ -93,7 +96,7 @@ def run_bed(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd.
     times, kes = [0.0], [translational_ke(sim)]
     outcome = Outcome("ok", "", setup.steps)
     for s in range(1, setup.steps + 1):
-        reason = _step_checked(sim)
+        reason = step_checked(sim)
         if not reason and (s % every == 0 or s == setup.steps):
             reason = sim.check()
             times.append(sim.time)
@@ -134,7 +137,7 @@ def run_tilt(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd
         raise InputError("grains_file", "no grain has surface = 1 (tilt needs surface grains)")
     # the bed creeps when gravity turns to theta_start at once: let it before measuring
     for s in range(1, relax_steps + 1):
-        reason = _step_checked(sim)
+        reason = step_checked(sim)
         if not reason and (s % setup.check_every == 0 or s == relax_steps):
             reason = sim.check()
         if reason:
@@ -147,7 +150,7 @@ def run_tilt(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd
     rows = [(0.0, theta0, translational_ke(sim), 0.0)]
     outcome = Outcome("ok", "", setup.steps)
     for s in range(1, setup.steps + 1):
-        reason = _step_checked(sim)
+        reason = step_checked(sim)
         if not reason and (s % setup.check_every == 0 or s == setup.steps):
             reason = sim.check()
         if reason:
@@ -166,4 +169,8 @@ def run_tilt(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd
 def run(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd.DataFrame]]:
     if ctx.get("case") == "bed":
         return run_bed(ctx, deck_dir)
+    if ctx.get("case") == "slider":
+        from granbench.reference import slider  # it builds on this module
+
+        return slider.run_slider(ctx, deck_dir)
     return run_tilt(ctx, deck_dir)

@@ -40,7 +40,8 @@ class Simulation:
                  box_lo: Sequence[float] | None = None, box_hi: Sequence[float] | None = None,
                  periodic: Sequence[bool] | None = None, skin: float | None = None,
                  rigid: Sequence[Sequence[int]] = (), ke_max: float = math.inf,
-                 max_overlap: float = 0.5):
+                 max_overlap: float = 0.5, kind: np.ndarray | None = None,
+                 friction_by_kind: np.ndarray | None = None):
         d = p.dim
         self.p, self.law, self.dt, self.walls = p, pair_law, float(dt), list(walls)
         self.wall_groups = group_walls(self.walls)
@@ -50,6 +51,10 @@ class Simulation:
         self.box_hi = np.full(d, big) if box_hi is None else np.asarray(box_hi, float)[:d]
         self.periodic = np.zeros(d, bool) if periodic is None else np.asarray(periodic)[:d]
         self.ke_max, self.max_overlap = float(ke_max), float(max_overlap)
+        # pair friction by particle kind (K, K) (kind (N,) in 0..K-1), e.g. a slider plate
+        # whose friction with the grains is not theirs; None: the pair law's mu everywhere
+        self.kind, self.mu_table = kind, friction_by_kind
+        self.mu = None
         skin = 0.2 * float(p.radius.min()) if skin is None else float(skin)
         self.nl = NeighbourList(d, self.box_lo, self.box_hi, self.periodic, skin)
         self.bodies = [RigidBody.from_particles(p, m, k) for k, m in enumerate(rigid)]
@@ -92,6 +97,13 @@ class Simulation:
         if self.periodic.any():
             before = p.x.copy()
             nl.wrap(p.x)
+            # a rigid body is wrapped as a whole, by its centre of mass: members wrapped one by
+            # one would be put back by the next place() and force a rebuild every step
+            for b in self.bodies:
+                shift = b.com.copy()
+                nl.wrap(shift[:, None])
+                b.com = shift
+                b.place(p)
             self.unwrap += before - p.x  # whole box lengths, for periodic-unwrapped positions
         old = nl.keys
         if self.all_pairs:
@@ -108,9 +120,36 @@ class Simulation:
         self.ri, self.rj = r[nl.pi], r[nl.pj]
         self.reff = self.ri * self.rj / self.rsum
         self.meff = 1.0 / (self.inv_cm[nl.pi] + self.inv_cm[nl.pj])
+        if self.mu_table is not None:
+            self.mu = self.mu_table[self.kind[nl.pi], self.kind[nl.pj]]
         if self.fused is not None:
             self.shear = self.fused.build(nl.pi, nl.pj, self.law, self.reff, self.meff,
                                           self.shear, self.wall_groups, r, self.wall_meff)
+
+    def adopt_history(self, old: Simulation) -> None:
+        """Take over the contact history (shear, rolling) of `old`, a simulation of this one's
+        first old.p.n particles (particles added at the end, e.g. a slider plate created on a
+        relaxed bed): its springs keep holding the bed as they did. Then forces anew."""
+        n_old, n = old.p.n, self.p.n
+
+        def rekey(keys: np.ndarray) -> np.ndarray:  # a*n_old + b -> a*n + b, order kept
+            return keys // n_old * n + keys % n_old
+
+        self.nl.keys, self.shear, self.roll = rekey(old.nl.keys), old.shear, old.roll
+        for g, og in zip(self.wall_groups, old.wall_groups, strict=True):
+            g.keys, g.shear, g.roll = rekey(og.keys), og.shear, og.roll
+        self.unwrap[:, :n_old] = old.unwrap
+        self.rebuild()  # carries the re-keyed history onto the new candidates
+        # forces at this instant anew (the new particles' gravity and contacts); the history
+        # is then put back as old left it: old already added this instant's shear increment
+        saved = [(self.shear.copy(), self.roll.copy())] + [
+            (g.shear.copy(), g.roll.copy()) for g in self.wall_groups]
+        self.compute_forces()
+        # in place: in 2D the shear arrays are views into the fused kernel's buffer
+        for (sh, ro), (sh0, ro0) in zip([(self.shear, self.roll)] + [
+                (g.shear, g.roll) for g in self.wall_groups], saved, strict=True):
+            sh[...] = sh0
+            ro[...] = ro0
 
     def unwrapped_x(self, k: int) -> np.ndarray:
         """Component k of the positions with periodic wraps undone."""
@@ -147,7 +186,7 @@ class Simulation:
         if nl.pi.size == 0:
             self._touch = (nl.pi, nl.pj, np.zeros(0))
             return
-        if self.scalar and nl.pi.size <= tiny.MAX_CONTACTS:
+        if self.scalar and self.mu is None and nl.pi.size <= tiny.MAX_CONTACTS:
             p = self.p
             dn = tiny.pair_forces(self.law, self.dt, nl.pi, nl.pj, p.x, p.v, p.w, p.radius,
                                   self.reff, self.meff, self.shear, self.roll, self._plen, f, t)
@@ -170,7 +209,7 @@ class Simulation:
         res = contact_forces(self.law, self.dt, dn, en, si[d:2 * d] - sj[d:2 * d], arm_spin,
                              self.reff, self.meff, self.shear,
                              si[2 * d:] - sj[2 * d:] if rolling else None,
-                             self.roll if rolling else None, touch)
+                             self.roll if rolling else None, touch, self.mu)
         self.shear *= touch  # pairs apart lose their history
         if rolling:
             self.roll *= touch
