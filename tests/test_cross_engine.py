@@ -30,9 +30,8 @@ from typing import Any
 import pytest
 
 from granbench.engines import liggghts, reference, yade
-from granbench.pipeline import run_case
 from granbench.scenes.run import prepare_bed, run_scene
-from granbench.scenes.slider import SliderParams, slider_context, slider_outcome, slider_spheres
+from granbench.scenes.slider import SliderParams
 
 ENGINES = {"reference": reference.ENGINE, "liggghts": liggghts.ENGINE, "yade": yade.ENGINE}
 
@@ -60,21 +59,10 @@ TIMEOUT_S = 300.0
 
 
 def _run(engine, p: SliderParams, glued: bool, out: Path) -> dict[str, Any]:
-    if not glued:
-        r = run_scene("slider", engine, p, out, timeout_s=TIMEOUT_S)
-        assert r.run.ok, f"{engine.name}: {r.run.message}\n{r.run.log_tail}"
-        return {**r.summary, "t_end": float(r.tables["series"].time.iloc[-1])}
-    # the prepared bed with every grain frozen ('glued grains'): only the plate moves
-    prepared = prepare_bed(engine, p, out, TIMEOUT_S)
-    assert prepared.run.ok, f"{engine.name}: {prepared.run.message}"
-    bed = prepared.tables["bed"].assign(frozen=1)
-    surface = prepared.summary["surface_height_m"]
-    run, tables = run_case(engine, "slider", slider_context(p, bed, surface), out / "slider",
-                           TIMEOUT_S, params=dataclasses.asdict(p),
-                           inputs={"grains": bed, "slider": slider_spheres(p)})
-    assert run.ok, f"{engine.name}: {run.message}\n{run.log_tail}"
-    series = tables["series"]
-    return {**slider_outcome(series, p, surface), "t_end": float(series.time.iloc[-1])}
+    # glued: the prepared bed with every grain frozen, only the plate moves
+    r = run_scene("slider", engine, dataclasses.replace(p, glued=glued), out, timeout_s=TIMEOUT_S)
+    assert r.run.ok, f"{engine.name}: {r.run.message}\n{r.run.log_tail}"
+    return {**r.summary, "t_end": float(r.tables["series"].time.iloc[-1])}
 
 
 @pytest.fixture(scope="module")

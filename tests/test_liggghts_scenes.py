@@ -15,9 +15,8 @@ import pandas as pd
 import pytest
 
 from granbench.engines.liggghts import ENGINE
-from granbench.pipeline import run_case
-from granbench.scenes.run import prepare_bed, run_scene
-from granbench.scenes.slider import SliderParams, slider_context, slider_outcome, slider_spheres
+from granbench.scenes.run import run_scene
+from granbench.scenes.slider import SliderParams
 from granbench.scenes.tilt import TiltParams
 
 pytestmark = [
@@ -148,16 +147,10 @@ def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> N
 
 def glued_run(p: SliderParams, out: Path):
     """The prepared bed with every grain frozen ('glued grains'): only the plate moves."""
-    prepared = prepare_bed(ENGINE, p, out, 300)
-    assert prepared.run.ok, prepared.run.message
-    bed = prepared.tables["bed"].assign(frozen=1)
-    surface = prepared.summary["surface_height_m"]
-    run, tables = run_case(ENGINE, "slider", slider_context(p, bed, surface), out / "slider",
-                           300, params=dataclasses.asdict(p),
-                           inputs={"grains": bed, "slider": slider_spheres(p)})
-    assert run.ok, run.message + "\n" + run.log_tail
-    check_series(tables["series"], p)
-    return slider_outcome(tables["series"], p, surface), tables["series"]
+    r = run_scene("slider", ENGINE, dataclasses.replace(p, glued=True), out, 300)
+    assert r.run.ok, r.run.message + "\n" + r.run.log_tail
+    check_series(r.tables["series"], p)
+    return r.summary, r.tables["series"]
 
 
 @pytest.mark.parametrize("theta, mu, outcome", [

@@ -16,11 +16,10 @@ import pytest
 
 from granbench.engines.reference import ENGINE
 from granbench.params import validate
-from granbench.pipeline import run_case
 from granbench.runner import RunStatus
 from granbench.scenes import run as scene_run
 from granbench.scenes.bed import BedParams
-from granbench.scenes.slider import SliderParams, slider_context, slider_outcome, slider_spheres
+from granbench.scenes.slider import SliderParams
 from granbench.scenes.tilt import TiltParams
 
 SMALL = dict(length_d=6.0, width_d=4.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6)
@@ -128,16 +127,10 @@ def test_heavy_slider_stops_on_a_gentle_slope(shared, tmp_path):
 
 def glued_run(p: SliderParams, out) -> tuple[dict, pd.DataFrame]:
     """The prepared bed with every grain frozen ('glued grains'): only the plate moves."""
-    prepared = scene_run.prepare_bed(ENGINE, p, out, 300)
-    assert prepared.run.ok, prepared.run.message
-    bed = prepared.tables["bed"].assign(frozen=1)
-    surface = prepared.summary["surface_height_m"]
-    run, tables = run_case(ENGINE, "slider", slider_context(p, bed, surface), out / "slider",
-                           300, params=dataclasses.asdict(p),
-                           inputs={"grains": bed, "slider": slider_spheres(p)})
-    assert run.ok, run.message + "\n" + run.log_tail
-    check_series(tables["series"], p)
-    return slider_outcome(tables["series"], p, surface), tables["series"]
+    r = scene_run.run_scene("slider", ENGINE, dataclasses.replace(p, glued=True), out, 300)
+    assert r.run.ok, r.run.message + "\n" + r.run.log_tail
+    check_series(r.tables["series"], p)
+    return r.summary, r.tables["series"]
 
 
 @pytest.mark.parametrize("theta, mu, outcome", [
