@@ -14,7 +14,18 @@ all N atoms and the disks' mass (checked from its thermo output; the bench fails
 LIGGGHTS gives a 2D atom the inertia of a sphere (2/5 m r^2, the reference 1/2 m r^2 of a
 disk): the rotations differ slightly, the cost per step does not.
 
+3D (bench/bed3d.py, bench/bench3d.py), in the same invocation unless --no-3d: a settled bed
+of polydisperse glass-like spheres (d 2 mm, r_max/r_min 1.2, E 1e7, mu 0.5, no rolling
+friction, periodic x y, base wall), the reference at --sizes-3d (footprint growing with N,
+same depth), peak memory at the largest, a profile, and LIGGGHTS on the identical 2500-sphere
+bed (read_data of the reference's settled positions, the same dt, skin, settle and timed
+steps). Keys reference_3d, memory_3d, profile_3d, liggghts_3d, ratio_3d (wall / wall),
+ratio_3d_cpu (CPU / CPU: LIGGGHTS' loop CPU is its process minus a baseline process without
+the timed run). The 2D ratio_reference_to_liggghts is the reference's CPU against
+LIGGGHTS' loop wall time, kept as it was.
+
     python3 bench/reference_bench.py [--sizes 1000 2000 4000 8000] [--no-liggghts]
+        [--sizes-3d 625 1250 2500 5000] [--no-3d]
     python3 bench/reference_bench.py --quick      # small N, a few seconds
 Writes bench/results/reference.json (--quick: bench/results/reference_quick.json).
 """
@@ -22,19 +33,12 @@ Writes bench/results/reference.json (--quick: bench/results/reference_quick.json
 from __future__ import annotations
 
 import argparse
-import cProfile
-import io
 import json
 import math
 import os
 import platform
-import pstats
-import re
 import resource
-import shutil
-import subprocess
 import sys
-import tempfile
 import time
 import tracemalloc
 from pathlib import Path
@@ -46,6 +50,10 @@ import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+import bench3d  # noqa: E402  (bench/ is the script's directory, hence on sys.path)
+import liggghts_run  # noqa: E402
+import profiling  # noqa: E402
 
 from granbench import contact  # noqa: E402
 from granbench.reference import particles  # noqa: E402
@@ -112,21 +120,7 @@ def memory(n: int, steps: int = 50) -> dict:
 def profile(n: int, settle: int, steps: int, top: int = 12) -> dict:
     sim = bed(n)
     sim.run(settle, 0, 1000)
-    pr = cProfile.Profile()
-    pr.enable()
-    sim.run(steps, 0, 1000)
-    pr.disable()
-    st = pstats.Stats(pr)
-    total = st.total_tt
-    rows = []
-    for (file, line, func), (_cc, nc, tt, ct, _callers) in st.stats.items():
-        rows.append({"function": f"{Path(file).name}:{line}({func})", "ncalls": nc,
-                     "tottime_s": tt, "cumtime_s": ct, "tottime_share": tt / total})
-    rows.sort(key=lambda r: -r["tottime_s"])
-    text = io.StringIO()
-    pstats.Stats(pr, stream=text).sort_stats("tottime").print_stats(top)
-    return {"n": n, "steps": steps, "total_s": total, "top": rows[:top],
-            "text": text.getvalue()}
+    return profiling.profile_run(sim, steps, top)
 
 
 LIGGGHTS_DECK = """\
@@ -180,68 +174,19 @@ def liggghts_data(n: int) -> tuple[str, float, float]:
     return "\n".join(lines) + "\n", width, n * math.pi * R**2 * THICK * RHO
 
 
-class LiggghtsBedError(RuntimeError):
-    """The LIGGGHTS bed is not the reference's (atoms lost, wrong mass, failed run)."""
-
-
-def _thermo_rows(log: str) -> list[tuple[int, int, float]]:
-    """(step, atoms, total mass) from the thermo lines."""
-    rows = []
-    for m in re.finditer(r"^\s*(\d+)\s+(\d+)\s+(\S+)\s+(\S+)\s*$", log, re.M):
-        rows.append((int(m.group(1)), int(m.group(2)), float(m.group(4))))
-    return rows
-
-
 def time_liggghts(n: int, settle: int, steps: int, reps: int) -> dict | None:
-    exe = shutil.which("liggghts")
-    if exe is None:
-        return None
     data, width, mass = liggghts_data(n)
     deck = LIGGGHTS_DECK.format(
         n=n, width=width, skin=SKIN, young=E, nu=NU, mu=MU, dt=DT, g=G,
         e_keyword=contact.restitution_keyword_for(BETA), settle=settle, steps=steps,
         thermo=max(1, min(1000, steps)))
-    best, cpu_best, loop_line = math.inf, math.inf, ""
-    for _ in range(reps):
-        c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        with tempfile.TemporaryDirectory() as tmp:
-            Path(tmp, "deck.in").write_text(deck)
-            Path(tmp, "bed.data").write_text(data)
-            p = subprocess.run([exe, "-in", "deck.in", "-log", "log.lammps", "-screen",
-                                "screen.txt"], cwd=tmp, capture_output=True, text=True,
-                               env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=1800)
-            log_path = Path(tmp, "log.lammps")
-            log = log_path.read_text(errors="replace") if log_path.exists() else ""
-        c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpu = (c1.ru_utime + c1.ru_stime) - (c0.ru_utime + c0.ru_stime)  # settle + timed run
-        if p.returncode != 0:
-            raise LiggghtsBedError(f"liggghts exit {p.returncode}: {log[-1500:]}")
-        loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with "
-                           r"(\d+) atoms", log)
-        rows = _thermo_rows(log)
-        atoms = {a for _s, a, _m in rows} | {int(lp[3]) for lp in loops}
-        if len(loops) != 2 or atoms != {n}:
-            raise LiggghtsBedError(f"LIGGGHTS bed has atom counts {sorted(atoms)}, expected "
-                                   f"{n} throughout ({len(loops)} runs)")
-        masses = [m for _s, _a, m in rows]
-        if not masses or max(abs(m / mass - 1.0) for m in masses) > 1e-6:
-            raise LiggghtsBedError(f"LIGGGHTS total mass {masses[:1]} kg, the disks weigh "
-                                   f"{mass:.6g} kg")
-        t, _procs, nsteps, _atoms = loops[-1]
-        if int(nsteps) != steps:
-            raise LiggghtsBedError(f"timed run did {nsteps} steps, expected {steps}")
-        if float(t) < best:
-            best, loop_line = float(t), " ".join(loops[-1])
-        cpu_best = min(cpu_best, cpu)
+    out = liggghts_run.time_deck(deck, data, n, mass, settle, steps, reps)
     # the timed run's loop time (wall) of the best repeat; the whole process's CPU time
     # includes setup and the settling run, so it only bounds the load-free loop time
-    return {"n": n, "atoms_checked": True, "steps": steps, "settle_steps": settle,
-            "best_loop_wall_s": best, "particle_steps_per_s": n * steps / best,
-            "process_cpu_s_incl_settle": cpu_best,
-            "particle_steps_per_cpu_s_incl_settle": n * (settle + steps) / cpu_best,
-            "loop": loop_line, "procs": 1, "areal_density_used": RHO * THICK,
-            "coefficientRestitution_keyword": contact.restitution_keyword_for(BETA),
-            "limitForce": "on"}
+    if out is not None:
+        out.update({"areal_density_used": RHO * THICK,
+                    "coefficientRestitution_keyword": contact.restitution_keyword_for(BETA)})
+    return out
 
 
 def main() -> int:
@@ -251,12 +196,18 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--no-liggghts", action="store_true")
+    ap.add_argument("--sizes-3d", type=int, nargs="+", default=[625, 1250, 2500, 5000])
+    ap.add_argument("--presettle-3d", type=float, default=0.4,
+                    help="longest pouring time [s] of the 3D beds before they count as set")
+    ap.add_argument("--no-3d", action="store_true")
     ap.add_argument("--quick", action="store_true",
                     help="small N and few steps (a few seconds): a smoke run of the bench")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     if args.quick:
         args.sizes, args.settle, args.steps, args.reps = [200, 400], 200, 100, 1
+        # a tiny 3D bed poured for 0.01 s only: not settled, a smoke run of the 3D path
+        args.sizes_3d, args.presettle_3d = [100, 200], 0.01
     if args.out is None:
         name = "reference_quick.json" if args.quick else "reference.json"
         args.out = ROOT / "bench" / "results" / name
@@ -287,7 +238,7 @@ def main() -> int:
         n_l = n_cmp
         try:
             lg = time_liggghts(n_l, args.settle, args.steps, max(1, args.reps - 1))
-        except LiggghtsBedError as exc:
+        except liggghts_run.LiggghtsBedError as exc:
             print(f"LIGGGHTS side failed: {exc}", file=sys.stderr)
             return 1
         res["liggghts"] = lg
@@ -305,6 +256,11 @@ def main() -> int:
                   f"{res['ratio_reference_to_liggghts_cpu']:.2f} (CPU)")
         else:
             print(f"liggghts: {lg}")
+    if not args.no_3d:
+        res["machine"]["load_avg_start_3d"] = os.getloadavg()
+        if bench3d.run(res, args.sizes_3d, args.settle, args.steps, args.reps,
+                       not args.no_liggghts, args.presettle_3d):
+            return 1
     res["machine"]["load_avg_end"] = os.getloadavg()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(res, indent=1))
