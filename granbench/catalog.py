@@ -14,7 +14,7 @@ import pandas as pd
 
 from granbench.errors import InputError
 from granbench.params import validate, with_overrides
-from granbench.scenes import bed, slider, tilt
+from granbench.scenes import bed, point_load, slider, tilt
 from granbench.verify import cases, physics
 
 Built = tuple[dict[str, Any], dict[str, pd.DataFrame]]
@@ -27,6 +27,11 @@ class Entry:
     params_type: type
     build: Callable[[Any], Built]
     doc: str
+    deck: str = ""  # the template stem `render` writes, when it is not the name
+
+    @property
+    def template(self) -> str:
+        return self.deck or self.name
 
 
 def _bed(p: bed.BedParams) -> Built:
@@ -47,6 +52,12 @@ def _slider(p: slider.SliderParams) -> Built:
                                                         "slider": slider.slider_spheres(p)}
 
 
+def _point_load(p: point_load.PointLoadParams) -> Built:
+    # rendering alone shows the pouring deck; run-scene settles, then loads
+    grains = point_load.initial_disks(p)
+    return point_load.bed_context(p, grains), {"grains": grains}
+
+
 def _gas(p: physics.GasParams) -> Built:
     grains = physics.gas_grains(p)
     return physics.gas_context(p, grains), {"grains": grains}
@@ -65,6 +76,9 @@ CATALOG: dict[str, Entry] = {e.name: e for e in (
     Entry("tilt", "scene", tilt.TiltParams, _tilt, "tilt a prepared bed to its avalanche"),
     Entry("slider", "scene", slider.SliderParams, _slider,
           "deposit a slider on a bed tilted at theta_a - Delta-theta"),
+    Entry("point-load", "scene", point_load.PointLoadParams, _point_load,
+          "2D: an increasing vertical force on 6 surface disks of a tilted layer",
+          deck="point_bed"),
 )}
 
 

@@ -106,9 +106,10 @@ def cmd_doctor(args) -> int:
 def cmd_render(args) -> int:
     params = catalog.params_for(args.case, parse_set_options(args.set))
     eng = get_engine(args.engine)
-    context, inputs = catalog.entry(args.case).build(params)
+    entry = catalog.entry(args.case)
+    context, inputs = entry.build(params)
     eng.write_inputs(_mkdir(args.out), inputs)
-    print(eng.render(args.case, context, args.out))
+    print(eng.render(entry.template, context, args.out))
     return 0
 
 

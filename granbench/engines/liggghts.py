@@ -69,6 +69,8 @@ def derived(ctx: dict[str, Any]) -> dict[str, Any]:
                            "lig_restitution": keyword}
     if ctx["model"] == "hooke":
         m = 4.0 / 3.0 * math.pi * r**3 * ctx["density"]
+        if ctx.get("dimension") == 2:  # a disk of thickness t: LIGGGHTS' m* comes from it
+            m = math.pi * r**2 * ctx["density"] * ctx["thickness"]
         vc = ctx["char_velocity"]
         # sphere-sphere: R* = R/2, m* = m/2, Y* = E / (2 (1 - nu^2))
         y11 = hooke_y_eff(ctx["hooke_kn"], r / 2, m / 2, vc)
@@ -83,6 +85,8 @@ def derived(ctx: dict[str, Any]) -> dict[str, Any]:
     th = math.radians(ctx.get("theta_deg", 0.0))
     g = ctx.get("gravity", 0.0)
     out["lig_grav_dir"] = [math.sin(th), 0.0, -math.cos(th)]
+    if ctx.get("dimension") == 2:  # LIGGGHTS 2D is the x-y plane: the contract's z is y
+        out["lig_grav_dir"] = [math.sin(th), -math.cos(th), 0.0]
     out["lig_gravity"] = float(g)
     # LIGGGHTS refuses E < 5e6 Pa in SI units unless told: soft beds (and hooke's equivalent
     # moduli) are deliberate here
@@ -124,6 +128,13 @@ def _domain(ctx: dict[str, Any]) -> dict[str, Any]:
         return {"lig_dom_lo": dom_lo + [lo[2] - d], "lig_dom_hi": dom_hi + [hi[2] + d],
                 "lig_boundary": ["f", "f", "f"] if walls else ["p", "p", "f"],
                 "lig_neighbor": "bin", "lig_sort": True, "lig_skin": 0.25 * d}
+    if case in ("point_bed", "point_load"):
+        # 2D (render remapped box_lo/hi to LIGGGHTS' x-y plane): walls x and y, z periodic
+        # and thin (the disks sit at z = 0)
+        d = 2.0 * float(ctx["radius"])
+        return {"lig_dom_lo": [lo[0] - d, lo[1] - d, -d], "lig_dom_hi": [hi[0] + d, hi[1] + d, d],
+                "lig_boundary": ["f", "f", "p"], "lig_neighbor": "bin", "lig_sort": True,
+                "lig_skin": 0.25 * d}
     if case == "gas":
         lbox = float(ctx["lbox"])
         return {"lig_dom_lo": [0.0] * 3, "lig_dom_hi": [lbox] * 3, "lig_boundary": ["p"] * 3,
@@ -159,11 +170,16 @@ class Liggghts(Engine):
         if "grains_file" in ctx:
             grains = read_table(Path(rundir) / ctx["grains_file"])
             ctx.setdefault("radius", float(grains["radius"].mean()))
+        density = ctx.get("density")
+        if ctx.get("dimension") == 2:
+            ctx.update(planar(ctx))
+            grains = to_xy(grains)
+            density = ctx["density"] * ctx["thickness"]  # areal: LIGGGHTS 2D m = pi r^2 rho
         ctx.update(derived(ctx))
         if grains is not None:
             ctx.update(grain_groups(grains))
             ctx["lig_data_file"] = DATA_FILE
-            write_data_file(Path(rundir) / DATA_FILE, grains, ctx["density"],
+            write_data_file(Path(rundir) / DATA_FILE, grains, density,
                             ctx["lig_dom_lo"], ctx["lig_dom_hi"], ctx["lig_ntypes"])
         if "slider_file" in ctx:
             ctx.update(plate_atoms(read_table(Path(rundir) / ctx["slider_file"]), ctx,
@@ -224,6 +240,8 @@ class Liggghts(Engine):
             if not frames:
                 raise OSError(f"{final} holds no complete frame")
             df = frame_table(frames[-1]).drop(columns="step")
+            if _is_2d(rundir / self.descriptor.deck_name):  # LIGGGHTS' y is the contract's z
+                df = df.assign(z=df["y"], vz=df["vy"], y=0.0, vy=0.0)
             tables["grains"] = df.sort_values("id").reset_index(drop=True)
         return tables
 
@@ -288,6 +306,32 @@ def write_data_file(path: Path, grains: pd.DataFrame, density: float, lo: list[f
             v = (0.0, 0.0, 0.0) if s else (float(row.vx), float(row.vy), float(row.vz))
             lines.append(f"{int(row.id)} {v[0]!r} {v[1]!r} {v[2]!r} 0.0 0.0 0.0")
     path.write_text("\n".join(lines) + "\n")
+
+
+def planar(ctx: dict[str, Any]) -> dict[str, Any]:
+    """2D contexts (x-z plane) in LIGGGHTS' x-y plane: the check box, and the id groups of
+    the point-load deck (loaded grains, slope-fit grains) in lines and their counts."""
+    lo, hi, t = ctx["box_lo"], ctx["box_hi"], float(ctx["thickness"])
+    out: dict[str, Any] = {"box_lo": [lo[0], lo[2], -t], "box_hi": [hi[0], hi[2], t]}
+    for key in ("load", "fit"):
+        ids = [int(i) for i in ctx.get(f"{key}_ids", [])]
+        out[f"lig_{key}_ids"] = [ids[k:k + _IDS_PER_LINE]
+                                 for k in range(0, len(ids), _IDS_PER_LINE)]
+        out[f"lig_n_{key}"] = len(ids)
+    return out
+
+
+def to_xy(grains: pd.DataFrame | None) -> pd.DataFrame | None:
+    """A contract 2D table (x-z plane, y = 0) as LIGGGHTS 2D positions (x, y = z, z = 0)."""
+    if grains is None:
+        return None
+    g = grains.assign(y=grains["z"], z=0.0)
+    return g.assign(vy=g["vz"], vz=0.0) if "vz" in g else g
+
+
+def _is_2d(deck: Path) -> bool:
+    return any(line.split()[:2] == ["dimension", "2"]
+               for line in deck.read_text().splitlines())
 
 
 def _timestep(deck: Path) -> float:

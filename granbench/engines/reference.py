@@ -81,17 +81,21 @@ class Reference(Engine):
         return [found.path if a in ("python3", self.descriptor.binary) else a for a in argv]
 
     def parse(self, rundir: Path) -> dict[str, pd.DataFrame]:
-        """particles (verification cases), grains + series (bed), series (tilt, slider): which
+        """particles (verification cases), grains + series (bed, point_bed), series (tilt,
+        slider, point_load): which
         tables a run wrote follows from the case named in its deck."""
         rundir = Path(rundir)
         case = json.loads((rundir / self.descriptor.deck_name).read_text()).get("case")
-        if case == "bed":
+        if case in ("bed", "point_bed"):
             return {name: output.read_named(rundir, name, cols)
                     for name, cols in output.SCENE_TABLES.items()}
         if case == "tilt":
             return {"series": output.read_named(rundir, "series", output.TILT_SERIES)}
         if case == "slider":
             return {"series": output.read_named(rundir, "series", output.SLIDER_SERIES)}
+        if case == "point_load":
+            return {"series": output.read_named(rundir, "series",
+                                                output.POINT_LOAD_SERIES)}
         return {"particles": output.read_table(rundir)}
 
 

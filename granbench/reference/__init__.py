@@ -16,6 +16,7 @@ Modules, one job each:
   cases       the verification cases impact, incline, gas, column from a contract context
   scenes      the scenes bed and tilt (grains table, lateral periodic/walls, early stops)
   slider      the scene slider: a rigid plate created on the relaxed, tilted bed
+  point_load  the 2D scene point-load: disks poured, tilted, pushed by a growing force
   inputs      the input tables written by the adapter (grains, slider plate)
   output      frames -> the contract's particle table; the scenes' grains/series tables
 

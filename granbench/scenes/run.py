@@ -90,6 +90,10 @@ def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s:
 def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float = 3600.0
               ) -> SceneResult:
     outdir.mkdir(parents=True, exist_ok=True)
+    if scene == "point-load":  # a 2D layer of its own, not a prepared 3D bed
+        from granbench.scenes.point_load import run_point_load
+
+        return run_point_load(engine, p, outdir, timeout_s)
     prepared = prepare_bed(engine, p, outdir, timeout_s)
     if scene == "bed" or not prepared.run.ok:
         return prepared

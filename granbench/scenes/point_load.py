@@ -1,0 +1,274 @@
+"""Scene `point-load` (2D): the lower stability threshold of a granular slope under a
+localized vertical force (the paper's DEM: 4000 disks, r_max/r_min = 1.2, linear damped
+springs with friction, 6 loaded surface grains, destabilized when the slope changed 0.05 deg).
+
+Geometry (SI, the x-z plane; y = 0 in every table): a box x in [0, lx] with plane walls at
+x = 0 and x = lx and a flat base wall z = 0, no top. Walls, not periodic x: a periodic layer
+has no ends, so its fitted slope can neither be defined across the wrap nor change by a flow.
+The box stays put and gravity turns: g (sin theta, 0, -cos theta), down-slope is +x.
+
+2D units: a disk is a cylinder of thickness t = thickness_d d (out of plane), mass
+rho pi r^2 t (LIGGGHTS: areal density rho t). Forces are per disk of that thickness [N];
+the loaded length is L = n_loaded d, so the pressure is P = F_total / (L t) and
+P* = P / (rho g d) = F_total / (n_loaded d t rho g d).
+
+Flow (run_point_load): `point_bed` pours a loose cloud (packing.loose_cloud, dim=2) onto
+the base and settles it (cached like scenes.run.prepare_bed); granbench picks the surface
+grains (the top grain, highest z + r, of each column bin of width fit_bin_d d) and the
+n_loaded consecutive ones nearest mid-width; `point_load` turns gravity to theta at once,
+relaxes for relax_s, then pushes each loaded grain along the tilted gravity with
+F(t) = force_rate t, sampling (time, load, slope_deg, ke) every sample_every steps, and stops
+once |slope_deg - slope_deg(t = 0)| > criterion_deg.
+Slope: the least-squares line z = a + b x through the centres of the surface grains except
+the loaded ones (they are pushed in by definition), slope_deg = atan(b) in degrees, box frame
+(the offset theta drops out of the change).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from granbench.engines.base import Engine
+from granbench.errors import InputError
+from granbench.params import param
+from granbench.pipeline import run_case
+from granbench.runner import RunResult, RunStatus
+from granbench.scenes import packing
+from granbench.scenes.grains import GRAVITY, GrainParams
+from granbench.scenes.run import SceneResult, cache_dir
+
+SERIES = ("time", "load", "slope_deg", "ke")
+
+
+@dataclass(frozen=True)
+class PointLoadParams(GrainParams):
+    """The paper's 2D point-load test; user-facing numbers Delta-theta [deg] and P*."""
+
+    model: str = param("hooke", "normal contact law (the paper: linear springs)",
+                       choices=("hertz", "hooke"))
+    rolling_friction: float = param(0.0, "rolling friction mu_r (the paper: none)", lo=0.0,
+                                    hi=10.0)
+    n_disks: int = param(4000, "number of disks poured", lo=20, hi=100000)
+    width_d: float = param(100.0, "box width lx/d", lo=10.0, hi=5000.0)
+    thickness_d: float = param(1.0, "disk thickness t/d (out of plane, sets mass and P*)",
+                               lo=1e-3, hi=100.0)
+    settle_ke_ratio: float = param(1e-6, "settled when KE per disk < this x m g d",
+                                   lo=1e-12, hi=1.0)
+    max_settle_s: float = param(2.0, "longest settling time", unit="s", lo=1e-3, hi=100.0)
+    theta_a_deg: float = param(26.0, "avalanche angle theta_a of the packing", unit="deg",
+                               lo=1.0, hi=89.0)
+    delta_theta_deg: float = param(5.0, "Delta-theta = theta_a - theta (0 < theta < "
+                                   "theta_a)", unit="deg", lo=-89.0, hi=89.0)
+    relax_s: float = param(0.2, "rest at theta before loading (gravity turns at once)",
+                           unit="s", lo=0.0, hi=10.0)
+    p_star_rate: float = param(20.0, "load ramp dP*/dt (force per grain F = rate t)",
+                               unit="1/s", lo=-1e6, hi=1e6)
+    p_star_max: float = param(50.0, "give up at this P*", lo=1e-3, hi=1e4)
+    n_loaded: int = param(6, "adjacent surface grains loaded at mid-width", lo=1, hi=1000)
+    fit_bin_d: float = param(1.0, "column bin width for the surface grains (in d)", lo=0.2,
+                             hi=10.0)
+    criterion_deg: float = param(0.05, "destabilized when the slope changed this much",
+                                 unit="deg", lo=1e-5, hi=10.0)
+    sample_every_s: float = param(1e-3, "series sampling and early-stop check", unit="s",
+                                  lo=1e-6, hi=1.0)
+
+    @property
+    def theta_deg(self) -> float:
+        return self.theta_a_deg - self.delta_theta_deg
+
+    @property
+    def lx(self) -> float:
+        return self.width_d * self.diameter_m
+
+    @property
+    def thickness_m(self) -> float:
+        return self.thickness_d * self.diameter_m
+
+    def p_star_of(self, total_force: float | np.ndarray) -> float | np.ndarray:
+        """P* = F_total / (n_loaded d t rho g d) (2D units: see the module doc)."""
+        d = self.diameter_m
+        return total_force / (self.n_loaded * d * self.thickness_m * self.density_kg_m3
+                              * GRAVITY * d)
+
+    @property
+    def force_rate(self) -> float:
+        """dF/dt per loaded grain [N/s] giving dP*/dt = p_star_rate."""
+        return float(self.p_star_rate / self.p_star_of(1.0)) / self.n_loaded
+
+    def check(self) -> None:
+        if not 0.0 < self.theta_deg < self.theta_a_deg:
+            raise InputError("delta_theta_deg", f"theta = theta_a - Delta-theta = "
+                             f"{self.theta_deg:g} deg must lie in (0, theta_a); allowed: "
+                             f"(0, {self.theta_a_deg:g}) deg")
+        if self.p_star_rate <= 0.0:
+            raise InputError("p_star_rate", f"{self.p_star_rate!r} must be > 0; allowed: "
+                             "(0, 1e6] 1/s")
+        if self.n_disks < 2 * self.width_d:  # fewer than two layers: no free surface
+            raise InputError("n_disks", f"{self.n_disks} disks cannot cover a "
+                             f"{self.width_d:g} d box twice; allowed: >= {2 * self.width_d:g}")
+
+
+BED_FIELDS = ("diameter_m", "polydispersity", "density_kg_m3", "young_pa", "poisson",
+              "restitution", "friction", "rolling_friction", "model", "timestep_fraction",
+              "seed", "n_disks", "width_d", "thickness_d", "settle_ke_ratio", "max_settle_s")
+
+
+def disk_mass(r: float | np.ndarray, p: PointLoadParams) -> float | np.ndarray:
+    return p.density_kg_m3 * math.pi * np.asarray(r) ** 2 * p.thickness_m
+
+
+def initial_disks(p: PointLoadParams) -> pd.DataFrame:
+    return packing.loose_cloud(p.n_disks, p.lx, 0.0, p.r_min, p.r_max, p.seed, dim=2)
+
+
+def _common(p: PointLoadParams, grains: pd.DataFrame, lz: float) -> dict[str, Any]:
+    d = p.diameter_m
+    return {**p.material_context(), "dimension": 2, "thickness": p.thickness_m,
+            "natoms": len(grains), "lateral": "walls", "lx": p.lx, "ly": 0.0, "lz": lz,
+            "box_lo": [-d, -d, -d], "box_hi": [p.lx + d, d, lz + 50 * d],
+            "grains_file": "grains.txt"}
+
+
+def bed_context(p: PointLoadParams, grains: pd.DataFrame) -> dict[str, Any]:
+    """`point_bed`: like the 3D `bed` case (early stop once KE < ke_settled after min_steps),
+    in the 2D box."""
+    d = p.diameter_m
+    lz = float((grains.z + grains.radius).max()) + 2 * d
+    fall = math.sqrt(2 * lz / GRAVITY)
+    m = float(disk_mass(d / 2, p))
+    return {**_common(p, grains, lz), "case": "point_bed", "theta_deg": 0.0,
+            "steps": math.ceil(p.max_settle_s / p.dt), "min_steps": math.ceil(fall / p.dt),
+            "check_every": max(1, round(0.01 / p.dt)),
+            "ke_settled": p.settle_ke_ratio * m * GRAVITY * d * len(grains),
+            "ke_max": len(grains) * m * (2 * GRAVITY * fall) ** 2}
+
+
+def surface_grains(bed: pd.DataFrame, lx: float, bin_w: float) -> pd.DataFrame:
+    """The top grain (highest z + r) of each column bin [k bin_w, (k+1) bin_w), by x."""
+    k = np.clip((bed.x // bin_w).astype(int), 0, max(0, int(lx // bin_w) - 1))
+    top = (bed.z + bed.radius).groupby(k).idxmax()
+    return bed.loc[top.to_numpy()].sort_values("x").reset_index(drop=True)
+
+
+def choose_load(surface: pd.DataFrame, lx: float, n_loaded: int) -> list[int]:
+    """Ids of the n_loaded consecutive surface grains whose mean x is nearest lx / 2."""
+    if n_loaded > len(surface) - 2:
+        raise InputError("n_loaded", f"{n_loaded} loaded grains leave fewer than 2 surface "
+                         f"grains for the slope fit; allowed: [1, {len(surface) - 2}]")
+    x = surface.x.to_numpy()
+    means = np.convolve(x, np.ones(n_loaded) / n_loaded, mode="valid")
+    k = int(np.argmin(np.abs(means - lx / 2)))
+    return [int(i) for i in surface.id.iloc[k:k + n_loaded]]
+
+
+def load_context(p: PointLoadParams, bed: pd.DataFrame, load_ids: list[int],
+                 fit_ids: list[int]) -> dict[str, Any]:
+    d = p.diameter_m
+    lz = float((bed.z + bed.radius).max()) + 4 * d
+    duration = p.p_star_max / p.p_star_rate
+    sample = max(1, round(p.sample_every_s / p.dt))
+    m_all = float(disk_mass(bed.radius.to_numpy(), p).sum())
+    f_max = p.force_rate * duration * p.n_loaded
+    # the whole layer free-falling for the run, plus the load's work, bounds the KE
+    v = GRAVITY * (duration + p.relax_s) + f_max / m_all * duration
+    return {**_common(p, bed, lz), "case": "point_load", "theta_deg": p.theta_deg,
+            "relax_steps": math.ceil(p.relax_s / p.dt), "steps": math.ceil(duration / p.dt),
+            "sample_every": sample, "check_every": sample, "force_rate": p.force_rate,
+            "load_ids": load_ids, "fit_ids": fit_ids, "criterion_deg": p.criterion_deg,
+            "fit_x0": p.lx / 2, "fit_z0": float(bed.z.mean()),
+            "ke_max": m_all * v**2 + 1e-300}
+
+
+def fit_slope_deg(x: np.ndarray, z: np.ndarray) -> float:
+    """atan of the least-squares slope dz/dx [deg]."""
+    x, z = np.asarray(x, float), np.asarray(z, float)
+    xc = x - x.mean()
+    den = float(np.dot(xc, xc))
+    if x.size < 2 or den <= 0.0:
+        raise ValueError("a slope fit needs two grains at different x")
+    return math.degrees(math.atan(float(np.dot(xc, z - z.mean())) / den))
+
+
+def threshold(series: pd.DataFrame, criterion_deg: float) -> float:
+    """Total load [N] when |slope_deg - slope_deg at load start| first exceeds criterion_deg,
+    linearly interpolated between samples; NaN when it never does. The start is the first
+    sample at time >= 0."""
+    s = series[series.time >= 0].sort_values("time")
+    if s.empty:
+        return math.nan
+    dev = np.abs(s.slope_deg.to_numpy() - float(s.slope_deg.iloc[0]))
+    load = s.load.to_numpy()
+    above = np.nonzero(dev > criterion_deg)[0]
+    if above.size == 0:
+        return math.nan
+    i = int(above[0])
+    if i == 0:
+        return float(load[0])
+    f = (criterion_deg - dev[i - 1]) / (dev[i] - dev[i - 1])
+    return float(load[i - 1] + f * (load[i] - load[i - 1]))
+
+
+def _bed_key(p: PointLoadParams, engine: str, version: str) -> str:
+    blob = json.dumps({"scene": "point_bed", "engine": engine, "version": version,
+                       **{n: getattr(p, n) for n in BED_FIELDS}}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def prepare_layer(engine: Engine, p: PointLoadParams, outdir: Path, timeout_s: float
+                  ) -> SceneResult:
+    """Pour and settle the 2D layer (or reuse it from <cache>/beds/point-<key>.csv)."""
+    found = engine.find()
+    version = found.version if found else ""
+    path = cache_dir() / "beds" / f"point-{_bed_key(p, engine.name, version)}.csv"
+    if found and path.exists():
+        run = RunResult(engine.name, version, "point_bed", RunStatus.OK,
+                        "reused prepared layer", str(path))
+        return SceneResult("point_bed", run, {"reused": True}, {"bed": pd.read_csv(path)})
+    grains = initial_disks(p)
+    run, tables = run_case(engine, "point_bed", bed_context(p, grains), outdir / "bed",
+                           timeout_s, params=dataclasses.asdict(p), inputs={"grains": grains})
+    if not run.ok:
+        return SceneResult("point_bed", run)
+    bed = tables["grains"].assign(y=0.0, frozen=False)[["id", "x", "y", "z", "radius",
+                                                        "frozen"]]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    bed.to_csv(tmp, index=False)
+    tmp.replace(path)  # atomic: a half-written layer never looks prepared
+    return SceneResult("point_bed", run, {"reused": False}, {"bed": bed, **tables})
+
+
+def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
+                   timeout_s: float = 3600.0) -> SceneResult:
+    """Prepared layer -> surface and load grains -> tilted, loaded run -> threshold, P*."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    prepared = prepare_layer(engine, p, outdir, timeout_s)
+    if not prepared.run.ok:
+        return prepared
+    bed = prepared.tables["bed"]
+    surface = surface_grains(bed, p.lx, p.fit_bin_d * p.diameter_m)
+    load_ids = choose_load(surface, p.lx, p.n_loaded)
+    fit_ids = [int(i) for i in surface.id if int(i) not in set(load_ids)]
+    ctx = load_context(p, bed, load_ids, fit_ids)
+    run, tables = run_case(engine, "point_load", ctx, outdir / "load", timeout_s,
+                           params=dataclasses.asdict(p), inputs={"grains": bed})
+    if not run.ok:
+        return SceneResult("point_load", run)
+    series = tables["series"]
+    f_c = threshold(series, p.criterion_deg)
+    summary = {"threshold_force_N": f_c, "p_star": float(p.p_star_of(f_c)),
+               "theta_deg": p.theta_deg, "delta_theta_deg": p.delta_theta_deg,
+               "n_disks": len(bed), "n_surface": len(surface), "load_ids": load_ids,
+               "destabilized": bool(np.isfinite(f_c)), "bed_reused": prepared.summary["reused"]}
+    series = series.assign(p_star=p.p_star_of(series.load.to_numpy()))
+    return SceneResult("point_load", run, summary, {"series": series, "bed": bed})
