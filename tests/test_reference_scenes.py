@@ -8,11 +8,11 @@ empty for a 3 d bed. The tilt runs at 20 deg/s (quasi-static for a 4 d bed: its 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import pandas as pd
 import pytest
+from slider_checks import check_series, glued_run
 
 from granbench.engines.reference import ENGINE
 from granbench.params import validate
@@ -100,15 +100,6 @@ def shared(slider_cache, monkeypatch):
     return slider_cache
 
 
-def check_series(series: pd.DataFrame, p: SliderParams) -> None:
-    assert list(series.columns) == ["time", "x", "y", "z", "vx", "vy", "vz"]
-    first = series.iloc[0]
-    # created at rest at the context's place (x0 = lx / 4, y0 = ly / 2), time from creation
-    assert first.time == 0.0 and (first.vx, first.vy, first.vz) == (0.0, 0.0, 0.0)
-    assert first.x == pytest.approx(0.25 * p.lx) and first.y == pytest.approx(0.5 * p.ly)
-    assert series.time.iloc[-1] <= p.max_time_s + 1.01 * p.dt  # steps = ceil(max_time / dt)
-
-
 def test_heavy_slider_stops_on_a_gentle_slope(shared, tmp_path):
     p = validate(SliderParams(**SLIDER, theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0))
     r = scene_run.run_scene("slider", ENGINE, p, tmp_path, timeout_s=300)
@@ -125,14 +116,6 @@ def test_heavy_slider_stops_on_a_gentle_slope(shared, tmp_path):
     check_series(r.tables["series"], p)
 
 
-def glued_run(p: SliderParams, out) -> tuple[dict, pd.DataFrame]:
-    """The prepared bed with every grain frozen ('glued grains'): only the plate moves."""
-    r = scene_run.run_scene("slider", ENGINE, dataclasses.replace(p, glued=True), out, 300)
-    assert r.run.ok, r.run.message + "\n" + r.run.log_tail
-    check_series(r.tables["series"], p)
-    return r.summary, r.tables["series"]
-
-
 @pytest.mark.parametrize("theta, mu, outcome", [
     # tan(30 deg) = 0.58 > mu = 0.40, yet it stops (after 0.5 d): the plate's d/4 spheres sit in
     # the hollows between the glued grains and must climb out of them (LIGGGHTS, YADE: the same)
@@ -147,7 +130,7 @@ def glued_run(p: SliderParams, out) -> tuple[dict, pd.DataFrame]:
 def test_slider_on_glued_grains(shared, tmp_path, theta, mu, outcome):
     p = validate(SliderParams(**SLIDER, theta_a_deg=theta, delta_theta_deg=0.0,
                               slider_friction=mu))
-    s, series = glued_run(p, tmp_path)
+    s, series = glued_run(ENGINE, p, tmp_path)
     print(f"glued ({theta:g} deg, mu {mu:g}): {s['outcome']} after {s['distance_d']:.2f} d "
           f"in {series.time.iloc[-1]:.3f} s")
     assert s["outcome"] == outcome, s

@@ -8,12 +8,12 @@ installed.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from slider_checks import check_series, glued_run
 
 from granbench import contact
 from granbench.engines.yade import ENGINE
@@ -129,15 +129,6 @@ def shared(slider_cache: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return slider_cache
 
 
-def check_series(series: pd.DataFrame, p: SliderParams) -> None:
-    assert list(series.columns) == ["time", "x", "y", "z", "vx", "vy", "vz"]
-    first = series.iloc[0]
-    # created at rest at the context's place (x0 = lx / 4, y0 = ly / 2), time from creation
-    assert first.time == 0.0 and (first.vx, first.vy, first.vz) == (0.0, 0.0, 0.0)
-    assert first.x == pytest.approx(0.25 * p.lx) and first.y == pytest.approx(0.5 * p.ly)
-    assert series.time.iloc[-1] <= p.max_time_s + 1.01 * p.dt  # steps = ceil(max_time / dt)
-
-
 def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> None:
     p = SliderParams(**SLIDER, theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0)
     r = run_scene("slider", ENGINE, p, tmp_path, timeout_s=300)
@@ -152,14 +143,6 @@ def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> N
     check_series(r.tables["series"], p)
 
 
-def glued_run(p: SliderParams, out: Path) -> tuple[dict, pd.DataFrame]:
-    """The prepared bed with every grain frozen ('glued grains'): only the plate moves."""
-    r = run_scene("slider", ENGINE, dataclasses.replace(p, glued=True), out, 300)
-    assert r.run.ok, r.run.message + "\n" + r.run.log_tail
-    check_series(r.tables["series"], p)
-    return r.summary, r.tables["series"]
-
-
 @pytest.mark.parametrize("theta, mu, outcome", [
     # tan(30 deg) = 0.58 > mu = 0.40, yet it stops (after 0.3 d): the plate's d/4 spheres sit in
     # the hollows between the glued d/2 grains and must climb out of them. Measured: stopped
@@ -172,7 +155,7 @@ def glued_run(p: SliderParams, out: Path) -> tuple[dict, pd.DataFrame]:
 def test_slider_on_glued_grains(shared: Path, tmp_path: Path, theta: float, mu: float,
                                 outcome: str) -> None:
     p = SliderParams(**SLIDER, theta_a_deg=theta, delta_theta_deg=0.0, slider_friction=mu)
-    s, series = glued_run(p, tmp_path)
+    s, series = glued_run(ENGINE, p, tmp_path)
     assert s["outcome"] == outcome, s
     assert s["track_depth_m"] == 0.0  # nothing gives way under it
     if outcome == "slid":

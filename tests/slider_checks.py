@@ -1,0 +1,30 @@
+"""What every engine's slider output must look like (shared by the engine scene tests)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from granbench.engines.base import Engine
+from granbench.scenes.run import run_scene
+from granbench.scenes.slider import SliderParams
+
+
+def check_series(series: pd.DataFrame, p: SliderParams) -> None:
+    assert list(series.columns) == ["time", "x", "y", "z", "vx", "vy", "vz"]
+    first = series.iloc[0]
+    # created at rest at the context's place (x0 = lx / 4, y0 = ly / 2), time from creation
+    assert first.time == 0.0 and (first.vx, first.vy, first.vz) == (0.0, 0.0, 0.0)
+    assert first.x == pytest.approx(0.25 * p.lx) and first.y == pytest.approx(0.5 * p.ly)
+    assert series.time.iloc[-1] <= p.max_time_s + 1.01 * p.dt  # steps = ceil(max_time / dt)
+
+
+def glued_run(engine: Engine, p: SliderParams, out: Path) -> tuple[dict, pd.DataFrame]:
+    """The prepared bed with every grain frozen ('glued grains'): only the plate moves."""
+    r = run_scene("slider", engine, dataclasses.replace(p, glued=True), out, 300)
+    assert r.run.ok, r.run.message + "\n" + r.run.log_tail
+    check_series(r.tables["series"], p)
+    return r.summary, r.tables["series"]
