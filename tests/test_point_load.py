@@ -59,7 +59,7 @@ def test_p_star_and_force_rate():
 @pytest.mark.parametrize(("key", "value", "words"), [
     ("delta_theta_deg", "0", "theta_a"), ("delta_theta_deg", "-2", "theta_a"),
     ("delta_theta_deg", "26", "theta_a"), ("p_star_rate", "-1", "must be > 0"),
-    ("n_disks", "50", "allowed")])
+    ("n_disks", "50", "allowed"), ("max_relax_s", "0.01", "relax_s")])
 def test_bad_input_is_one_line(key, value, words):
     with pytest.raises(InputError) as exc:
         with_overrides(pl.PointLoadParams(), {key: value})
@@ -96,6 +96,12 @@ def _engine_thresholds(name, tmp_path):
         r = pl.run_point_load(eng, p, tmp_path / f"{name}-{dth:g}", timeout_s=120)
         assert r.run.ok, r.run.message
         assert r.summary["destabilized"], r.summary
+        # the rest at theta: at least relax_s, then until KE < relax_ke_ratio m g d per disk
+        # (or max_relax_s); its length is the first series row, at negative time
+        rest = r.summary["relax_s"]
+        assert p.relax_s - 1e-3 <= rest <= p.max_relax_s + 1e-3, r.summary
+        assert r.summary["relaxed"] or rest > p.max_relax_s - 1e-3, r.summary
+        assert r.tables["series"].time.iloc[0] == pytest.approx(-rest)
         out[dth] = r.summary["p_star"]
     return out
 
@@ -109,5 +115,8 @@ def test_threshold_falls_towards_theta_a(name, tmp_path, monkeypatch):
     print(name, ps)
     values = [ps[a] for a in ANGLES]  # Delta-theta decreasing: theta towards theta_a
     assert all(v > 0 for v in values)
-    # the ends only: one small packing is noisy in between (LIGGGHTS measured 6.7, 10.3, 5.8)
+    # the ends only, and only for this packing (seed 0): 300 disks are one noisy sample. With
+    # the KE-relaxed rest P* at Delta-theta 15/10/5 was reference 5.42/3.69/2.93, LIGGGHTS
+    # 6.68/10.41/5.77 (not monotonic); seeds 1-3 did not even keep first > last on both
+    # engines (reference seed 3: 2.44/5.89/7.32), so no monotonic fall is asserted here
     assert values[0] > values[-1]

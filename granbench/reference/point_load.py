@@ -126,18 +126,27 @@ def run_load(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd
     relax, steps = int(ctx["relax_steps"]), int(ctx["steps"])
     sample, every = max(1, int(ctx["sample_every"])), max(1, int(ctx["check_every"]))
     crit = float(ctx["criterion_deg"])
-    for s in range(1, relax + 1):
-        reason = _advance(sim, every)
-        if reason:
-            return Outcome("unstable", f"during relaxation: {reason}", s), {}
+    # relax: at least relax_min_steps, then until KE < ke_relaxed (checked every
+    # relax_check_every steps), at most relax_steps
+    min_relax = int(ctx.get("relax_min_steps", relax))
+    ke_relaxed = float(ctx.get("ke_relaxed", math.inf))
+    relax_every = max(1, int(ctx.get("relax_check_every", every)))
 
     def slope() -> float:
         x, z = p.x[0, fit], p.x[1, fit]
         xc = x - x.mean()
         return math.degrees(math.atan(float(np.dot(xc, z - z.mean()) / np.dot(xc, xc))))
 
+    tilted = (slope(), translational_ke(sim))  # the slope when gravity turned
+    s = 0
+    for s in range(1, relax + 1):
+        reason = _advance(sim, every)
+        if reason:
+            return Outcome("unstable", f"during relaxation: {reason}", s), {}
+        if s >= min_relax and s % relax_every == 0 and translational_ke(sim) < ke_relaxed:
+            break
     s0 = slope()
-    rows = [(0.0, 0.0, s0, translational_ke(sim))]
+    rows = ([(-s * dt, 0.0, *tilted)] if s else []) + [(0.0, 0.0, s0, translational_ke(sim))]
     outcome = Outcome("ok", "", steps)
     for s in range(1, steps + 1):
         # the force at the step's end time, as LIGGGHTS' addforce evaluates it there

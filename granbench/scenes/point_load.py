@@ -16,9 +16,13 @@ Flow (run_point_load): `point_bed` pours a loose cloud (packing.loose_cloud, dim
 the base and settles it (cached like scenes.run.prepare_bed); granbench picks the surface
 grains (the top grain, highest z + r, of each column bin of width fit_bin_d d) and the
 n_loaded consecutive ones nearest mid-width; `point_load` turns gravity to theta at once,
-relaxes for relax_s, then pushes each loaded grain along the tilted gravity with
-F(t) = force_rate t, sampling (time, load, slope_deg, ke) every sample_every steps, and stops
-once |slope_deg - slope_deg(t = 0)| > criterion_deg.
+relaxes (at least relax_s, then until the KE per disk < relax_ke_ratio m g d as the bed's
+settling, at most max_relax_s: a fixed rest left 4000 disks creeping, KE ~ 1e-2 m g d per disk
+after 0.2 s and the slope moving 0.05 deg in 7 ms with no load at all), then pushes each
+loaded grain along the tilted gravity with F(t) = force_rate t, sampling (time, load,
+slope_deg, ke) every sample_every steps, and stops once |slope_deg - slope_deg(t = 0)| >
+criterion_deg. The series starts with one row at time -(rest length): the slope when gravity
+turned.
 Slope: the least-squares line z = a + b x through the centres of the surface grains except
 the loaded ones (they are pushed in by definition), slope_deg = atan(b) in degrees, box frame
 (the offset theta drops out of the change).
@@ -68,8 +72,12 @@ class PointLoadParams(GrainParams):
                                lo=1.0, hi=89.0)
     delta_theta_deg: float = param(5.0, "Delta-theta = theta_a - theta (0 < theta < "
                                    "theta_a)", unit="deg", lo=-89.0, hi=89.0)
-    relax_s: float = param(0.2, "rest at theta before loading (gravity turns at once)",
-                           unit="s", lo=0.0, hi=10.0)
+    relax_s: float = param(0.2, "shortest rest at theta before loading (gravity turns at "
+                           "once)", unit="s", lo=0.0, hi=10.0)
+    relax_ke_ratio: float = param(1e-6, "the rest at theta ends (after relax_s) once KE per "
+                                  "disk < this x m g d", lo=1e-12, hi=1.0)
+    max_relax_s: float = param(2.0, "longest rest at theta (then load anyway)", unit="s",
+                               lo=0.0, hi=100.0)
     p_star_rate: float = param(20.0, "load ramp dP*/dt (force per grain F = rate t)",
                                unit="1/s", lo=-1e6, hi=1e6)
     p_star_max: float = param(50.0, "give up at this P*", lo=1e-3, hi=1e4)
@@ -112,6 +120,9 @@ class PointLoadParams(GrainParams):
         if self.p_star_rate <= 0.0:
             raise InputError("p_star_rate", f"{self.p_star_rate!r} must be > 0; allowed: "
                              "(0, 1e6] 1/s")
+        if self.max_relax_s < self.relax_s:
+            raise InputError("max_relax_s", f"{self.max_relax_s!r} is below relax_s = "
+                             f"{self.relax_s!r}; allowed: >= relax_s")
         if self.n_disks < 2 * self.width_d:  # fewer than two layers: no free surface
             raise InputError("n_disks", f"{self.n_disks} disks cannot cover a "
                              f"{self.width_d:g} d box twice; allowed: >= {2 * self.width_d:g}")
@@ -179,9 +190,13 @@ def load_context(p: PointLoadParams, bed: pd.DataFrame, load_ids: list[int],
     m_all = float(disk_mass(bed.radius.to_numpy(), p).sum())
     f_max = p.force_rate * duration * p.n_loaded
     # the whole layer free-falling for the run, plus the load's work, bounds the KE
-    v = GRAVITY * (duration + p.relax_s) + f_max / m_all * duration
+    v = GRAVITY * (duration + p.max_relax_s) + f_max / m_all * duration
+    m = float(disk_mass(d / 2, p))
     return {**_common(p, bed, lz), "case": "point_load", "theta_deg": p.theta_deg,
-            "relax_steps": math.ceil(p.relax_s / p.dt), "steps": math.ceil(duration / p.dt),
+            "relax_steps": math.ceil(p.max_relax_s / p.dt),
+            "relax_min_steps": math.ceil(p.relax_s / p.dt), "relax_check_every": sample,
+            "ke_relaxed": p.relax_ke_ratio * m * GRAVITY * d * len(bed),
+            "steps": math.ceil(duration / p.dt),
             "sample_every": sample, "check_every": sample, "force_rate": p.force_rate,
             "load_ids": load_ids, "fit_ids": fit_ids, "criterion_deg": p.criterion_deg,
             "fit_x0": p.lx / 2, "fit_z0": float(bed.z.mean()),
@@ -266,9 +281,19 @@ def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
         return SceneResult("point_load", run)
     series = tables["series"]
     f_c = threshold(series, p.criterion_deg)
+    rest = series[series.time < 0]
+    start = series[series.time >= 0].sort_values("time").iloc[0]
+    m_g_d = float(disk_mass(p.diameter_m / 2, p)) * GRAVITY * p.diameter_m
+    ke_start = float(start.ke) / len(bed) / m_g_d
     summary = {"threshold_force_N": f_c, "p_star": float(p.p_star_of(f_c)),
                "theta_deg": p.theta_deg, "delta_theta_deg": p.delta_theta_deg,
                "n_disks": len(bed), "n_surface": len(surface), "load_ids": load_ids,
-               "destabilized": bool(np.isfinite(f_c)), "bed_reused": prepared.summary["reused"]}
+               "destabilized": bool(np.isfinite(f_c)), "bed_reused": prepared.summary["reused"],
+               # the rest at theta: its length, the KE per disk / m g d at load start (relaxed
+               # if below relax_ke_ratio) and how far the slope moved during it
+               "relax_s": float(-rest.time.min()) if len(rest) else 0.0,
+               "ke_start_ratio": ke_start, "relaxed": ke_start < p.relax_ke_ratio,
+               "relax_slope_change_deg": (float(start.slope_deg - rest.slope_deg.iloc[0])
+                                          if len(rest) else 0.0)}
     series = series.assign(p_star=p.p_star_of(series.load.to_numpy()))
     return SceneResult("point_load", run, summary, {"series": series, "bed": bed})
