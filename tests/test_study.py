@@ -136,3 +136,9 @@ def test_resume_after_kill_and_lock(tmp_path):
     page = (out / "report" / "index.html").read_text()
     assert "data:image/png;base64," in page and "Sliding probability" in page
     assert (out / "report" / "diagram.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "studies").glob("*.toml")), ids=lambda p: p.name)
+def test_shipped_studies_are_valid(path):
+    study = spec.load(path, engine="reference")
+    assert study.points() and study.repeats >= 1
