@@ -20,6 +20,7 @@ import pandas as pd
 
 from granbench.errors import InputError
 from granbench.reference import cases, inputs, particles
+from granbench.reference.scenes import settle, step_checked, translational_ke
 from granbench.reference.simulation import Outcome, Simulation
 from granbench.reference.walls import PlaneWall
 
@@ -61,45 +62,24 @@ def _gravity(ctx: dict[str, Any], theta_deg: float) -> np.ndarray:
     return np.array([g * math.sin(th), -g * math.cos(th)])
 
 
-def translational_ke(sim: Simulation) -> float:
-    p = sim.p
-    return float(0.5 * np.dot(sim.mass_g, (p.v * p.v).sum(axis=0)))
-
-
 def _advance(sim: Simulation, check_every: int) -> str:
     """One step; the stability check every check_every steps. '' or the failure reason."""
-    try:
-        with np.errstate(all="ignore"):
-            sim.step()
-    except FloatingPointError as exc:
-        return f"{exc} at step {sim.nstep}"
-    return sim.check() if sim.nstep % check_every == 0 else ""
+    return step_checked(sim) or (sim.check() if sim.nstep % check_every == 0 else "")
 
 
 def run_bed(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd.DataFrame]]:
     """Settle under g (0, -g); stop early (after min_steps) once KE < ke_settled."""
     sim, _ = _build(ctx, deck_dir, _gravity(ctx, 0.0))
     steps, every = int(ctx["steps"]), max(1, int(ctx["check_every"]))
-    min_steps, ke_settled = int(cases.get(ctx, "min_steps")), float(cases.get(ctx,
-                                                                              "ke_settled"))
-    times, kes = [0.0], [translational_ke(sim)]
-    outcome = Outcome("ok", "", steps)
-    for s in range(1, steps + 1):
-        reason = _advance(sim, every)
-        if not reason and (s % every == 0 or s == steps):
-            reason = sim.check()
-            times.append(sim.time)
-            kes.append(translational_ke(sim))
-            if not reason and s >= min_steps and kes[-1] < ke_settled:
-                outcome = Outcome("ok", f"settled at step {s}", s)
-                break
-        if reason:
-            return Outcome("unstable", reason, s), {}
+    outcome, series = settle(sim, steps, every, int(cases.get(ctx, "min_steps")),
+                             float(cases.get(ctx, "ke_settled")))
+    if outcome.status != "ok":
+        return outcome, {}
     p = sim.p
     zero = np.zeros(p.n)
     grains = pd.DataFrame({"id": p.ids, "x": p.x[0], "y": zero, "z": p.x[1], "vx": p.v[0],
                            "vy": zero, "vz": p.v[1], "radius": p.radius})
-    return outcome, {"grains": grains, "series": pd.DataFrame({"time": times, "ke": kes})}
+    return outcome, {"grains": grains, "series": series}
 
 
 def _index(ids: list, n: int, key: str) -> np.ndarray:

@@ -87,17 +87,15 @@ def step_checked(sim: Simulation) -> str:
     return ""
 
 
-def run_bed(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd.DataFrame]]:
-    """Settle under gravity; stop early (after min_steps) once KE < ke_settled."""
-    setup = build(ctx, deck_dir, cases.tilted_gravity(float(ctx["gravity"]), 0.0))
-    sim, every = setup.sim, setup.check_every
-    min_steps = int(cases.get(ctx, "min_steps"))
-    ke_settled = float(cases.get(ctx, "ke_settled"))
+def settle(sim: Simulation, steps: int, every: int, min_steps: int, ke_settled: float
+           ) -> tuple[Outcome, pd.DataFrame]:
+    """Step until the kinetic energy is below ke_settled (checked every `every` steps, not
+    before min_steps) or `steps` ran out; the (time, ke) samples of the checks."""
     times, kes = [0.0], [translational_ke(sim)]
-    outcome = Outcome("ok", "", setup.steps)
-    for s in range(1, setup.steps + 1):
+    outcome = Outcome("ok", "", steps)
+    for s in range(1, steps + 1):
         reason = step_checked(sim)
-        if not reason and (s % every == 0 or s == setup.steps):
+        if not reason and (s % every == 0 or s == steps):
             reason = sim.check()
             times.append(sim.time)
             kes.append(translational_ke(sim))
@@ -107,10 +105,19 @@ def run_bed(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd.
         if reason:
             outcome = Outcome("unstable", reason, s)
             break
+    return outcome, pd.DataFrame({"time": times, "ke": kes})
+
+
+def run_bed(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd.DataFrame]]:
+    """Settle under gravity; stop early (after min_steps) once KE < ke_settled."""
+    setup = build(ctx, deck_dir, cases.tilted_gravity(float(ctx["gravity"]), 0.0))
+    sim, every = setup.sim, setup.check_every
+    outcome, series = settle(sim, setup.steps, every, int(cases.get(ctx, "min_steps")),
+                             float(cases.get(ctx, "ke_settled")))
     p = sim.p
     grains = pd.DataFrame({"id": p.ids, "x": p.x[0], "y": p.x[1], "z": p.x[2],
                            "vx": p.v[0], "vy": p.v[1], "vz": p.v[2], "radius": p.radius})
-    return outcome, {"grains": grains, "series": pd.DataFrame({"time": times, "ke": kes})}
+    return outcome, {"grains": grains, "series": series}
 
 
 def run_tilt(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd.DataFrame]]:
