@@ -1,17 +1,19 @@
-# granbench: make setup | demo | test | verify | bench | lint
+# granbench: make setup | demo | paper | compare | test | verify | bench | lint
 PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade
 
-.PHONY: setup engines install test unit verify lint bench demo clean
+.PHONY: setup engines install test unit verify lint bench demo paper compare clean
 
 setup: engines install
 
-# The engines come from Debian; installed only when missing and only as root.
+# The engines come from Debian; installed only when missing and only as root. Chromium
+# (headless) is what the tests open the HTML reports in.
 engines:
 	@missing=""; \
 	command -v liggghts >/dev/null || missing="$$missing liggghts"; \
 	test -x /usr/bin/yade-double || missing="$$missing yade"; \
+	command -v chromium >/dev/null || missing="$$missing chromium"; \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ]; then \
 	    apt-get update -q && DEBIAN_FRONTEND=noninteractive \
@@ -29,6 +31,15 @@ demo:
 
 # The README's test command: lint, unit and engine tests, then the verification suite.
 test: lint unit verify
+
+# The paper's figure 3(a) (hours on 2 cores) and one small grid on all three engines.
+paper:
+	$(PYTHON) -m granbench run studies/paper-fig3a.toml
+	$(PYTHON) -m granbench report results/paper-fig3a
+
+compare:
+	$(PYTHON) -m granbench run studies/compare.toml
+	$(PYTHON) -m granbench compare results/compare
 
 unit:
 	$(PYTHON) -m pytest -q

@@ -22,6 +22,22 @@ def check_series(series: pd.DataFrame, p: SliderParams) -> None:
     assert series.time.iloc[-1] <= p.max_time_s + 1.01 * p.dt  # steps = ceil(max_time / dt)
 
 
+# On glued grains only the plate moves: (theta [deg], plate-grain contact friction, Sigma*,
+# outcome). Below atan(contact friction) nothing can move it (8 deg: tan = 0.14 < 0.20); at
+# 30 deg (tan = 0.58) it is steeper than the paper's glued-bead friction 0.40, which the default
+# contact friction 0.20 reproduces at the default sizes (granbench/scenes/slider.py): it slides.
+# A Sigma* = 16 plate (4 d): the bed's roughness adds to its friction, and a smaller plate can
+# find a hollow deep enough to hold it. Without friction the roughness does not hold even the
+# 3 d plate at 30 deg.
+GLUED_CASES = [(8.0, 0.20, 16.0, "stopped"), (30.0, 0.20, 16.0, "slid"),
+               (30.0, 0.0, 9.0, "slid")]
+
+
+def glued_params(base: dict, theta: float, mu: float, sigma_star: float) -> SliderParams:
+    return SliderParams(**{**base, "theta_a_deg": theta, "delta_theta_deg": 0.0,
+                           "slider_friction": mu, "sigma_star": sigma_star})
+
+
 def glued_run(engine: Engine, p: SliderParams, out: Path) -> tuple[dict, pd.DataFrame]:
     """The prepared bed with every grain frozen ('glued grains'): only the plate moves."""
     r = run_scene("slider", engine, dataclasses.replace(p, glued=True), out, 300)

@@ -3,7 +3,7 @@ end in the same outcome class.
 
 What is compared, and why the outcome class. Each engine prepares its own bed (its own
 integrator settles the same poured cloud into another arrangement of the ~380 grains), and the
-36-sphere plate meets that bed's bumps one by one. How far a plate goes before it stops is the
+81-sphere plate meets that bed's bumps one by one. How far a plate goes before it stops is the
 distance to the first hollow deep enough to hold it (measured 0.5-1.1 d for the heavy plate
 across the engines), and when a sliding plate reaches l* depends on the bumps it rattled over
 (0.20-0.38 s here): at this size both are a property of the particular bed, not of the contact
@@ -11,9 +11,9 @@ law, and even on one same bed they are chaotic (on the reference's 3 d bed the r
 LIGGGHTS plates at 55 deg agreed to 0.1 mm for 0.14 s, then parted after a bump, one stuck,
 one slid). Whether the plate slides or stops is what the physics fixes when the case is far
 from its threshold: the heavy plate (P* = 5) at 10 deg stops on the free bed; on glued grains
-the mu = 0.40 plate slides at 55 deg (it stops up to ~45 deg: bed roughness interlocks) and
-the frictionless one slides at 30 deg. Those outcome classes are asserted here; distances
-and times are printed (pytest -s) for the record.
+the plate with the default contact friction (0.20, the paper's glued-bead friction 0.40)
+stops at 8 deg and slides at 30 deg, and the frictionless one slides at 30 deg. Those outcome
+classes are asserted here; distances and times are printed (pytest -s) for the record.
 
 Marked liggghts and yade; skipped unless both are installed. One cache for the module: each
 engine's bed is prepared once and reused by its three cases (~2 min in all, most of it the
@@ -50,8 +50,9 @@ SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa
 CASES: dict[str, tuple[dict[str, float], bool, str]] = {
     "heavy-10deg": (dict(theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0), False,
                     "stopped"),
-    "glued-55deg-mu0.40": (dict(theta_a_deg=55.0, delta_theta_deg=0.0, slider_friction=0.40),
-                           True, "slid"),
+    "glued-8deg": (dict(theta_a_deg=8.0, delta_theta_deg=0.0, sigma_star=16.0), True,
+                   "stopped"),
+    "glued-30deg": (dict(theta_a_deg=30.0, delta_theta_deg=0.0, sigma_star=16.0), True, "slid"),
     "glued-30deg-mu0": (dict(theta_a_deg=30.0, delta_theta_deg=0.0, slider_friction=0.0),
                         True, "slid"),
 }
@@ -80,7 +81,7 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any
             row["bed_wall_s"] = time.perf_counter() - t0
             for case, (over, glued, _) in CASES.items():
                 t0 = time.perf_counter()
-                s = _run(engine, SliderParams(**SLIDER, **over), glued, root / name / case)
+                s = _run(engine, SliderParams(**{**SLIDER, **over}), glued, root / name / case)
                 row[case] = {**s, "wall_s": time.perf_counter() - t0}
             out[name] = row
     print("\nslider cross-engine (outcome, distance, time at the end, wall):")

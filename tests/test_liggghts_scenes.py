@@ -1,6 +1,6 @@
 """Scenes bed, tilt and slider on the real LIGGGHTS, through granbench.scenes.run.run_scene, on
 small boxes (6 x 4 d, bed 3 d deep, ~120 soft 6 mm grains; the slider 12 x 8 d, 280 grains and a
-36-sphere Sigma* = 9 plate; each run takes a few seconds).
+81-sphere Sigma* = 9 plate; each run takes a few seconds).
 
 Marked `liggghts`; skipped when the binary is not installed.
 """
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from slider_checks import check_series, glued_run
+from slider_checks import GLUED_CASES, check_series, glued_params, glued_run
 
 from granbench.engines.liggghts import ENGINE
 from granbench.scenes.run import run_scene
@@ -136,18 +136,10 @@ def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> N
     check_series(r.tables["series"], p)
 
 
-@pytest.mark.parametrize("theta, mu, outcome", [
-    # mu = 0.40 but tan(theta) > 0.40 is not enough: the plate's d/4 spheres sit in the hollows
-    # between the glued grains and must climb out of them (it stopped after ~1 d at 30-35 deg,
-    # ~8 d at 45 deg, slid from 50 deg)
-    (30.0, 0.40, "stopped"),
-    (55.0, 0.40, "slid"),
-    # without friction the same roughness does not hold it at 30 deg
-    (30.0, 0.0, "slid"),
-])
+@pytest.mark.parametrize("theta, mu, sigma_star, outcome", GLUED_CASES)
 def test_slider_on_glued_grains(shared: Path, tmp_path: Path, theta: float, mu: float,
-                                outcome: str) -> None:
-    p = SliderParams(**SLIDER, theta_a_deg=theta, delta_theta_deg=0.0, slider_friction=mu)
+                                sigma_star: float, outcome: str) -> None:
+    p = glued_params(SLIDER, theta, mu, sigma_star)
     s, series = glued_run(ENGINE, p, tmp_path)
     assert s["outcome"] == outcome, s
     assert s["track_depth_m"] == 0.0  # nothing gives way under it

@@ -12,7 +12,7 @@ import math
 
 import pandas as pd
 import pytest
-from slider_checks import check_series, glued_run
+from slider_checks import GLUED_CASES, check_series, glued_params, glued_run
 
 from granbench.engines.reference import ENGINE
 from granbench.params import validate
@@ -81,7 +81,7 @@ def test_tilt_avalanche_angle_is_deterministic(cache, monkeypatch):
 
 
 # --- slider -------------------------------------------------------------------------------------
-# The LIGGGHTS/YADE slider tests' small case: 12 x 8 d, ~380 grains (depth 4 d), a 36-sphere
+# The LIGGGHTS/YADE slider tests' small case: 12 x 8 d, ~380 grains (depth 4 d), a 81-sphere
 # Sigma* = 9 plate, 0.5 s at most. One bed for every slider test (theta, P* and friction are
 # not bed parameters: the same bed key); preparing it takes ~25 s, a run on glued grains 3-6 s,
 # the free heavy plate ~13 s (it runs to max_time: see below).
@@ -116,20 +116,9 @@ def test_heavy_slider_stops_on_a_gentle_slope(shared, tmp_path):
     check_series(r.tables["series"], p)
 
 
-@pytest.mark.parametrize("theta, mu, outcome", [
-    # tan(30 deg) = 0.58 > mu = 0.40, yet it stops (after 0.5 d): the plate's d/4 spheres sit in
-    # the hollows between the glued grains and must climb out of them (LIGGGHTS, YADE: the same)
-    (30.0, 0.40, "stopped"),
-    # slides, but near the edge: on the 3 d deep bed the reference plate hit a bump after 3.8 d,
-    # pitched up and stayed; LIGGGHTS on that same bed followed the reference's track to
-    # 0.1 mm for 0.14 s, hit the same bump and got away
-    (55.0, 0.40, "slid"),
-    # without friction the same roughness does not hold it at 30 deg
-    (30.0, 0.0, "slid"),
-])
-def test_slider_on_glued_grains(shared, tmp_path, theta, mu, outcome):
-    p = validate(SliderParams(**SLIDER, theta_a_deg=theta, delta_theta_deg=0.0,
-                              slider_friction=mu))
+@pytest.mark.parametrize("theta, mu, sigma_star, outcome", GLUED_CASES)
+def test_slider_on_glued_grains(shared, tmp_path, theta, mu, sigma_star, outcome):
+    p = validate(glued_params(SLIDER, theta, mu, sigma_star))
     s, series = glued_run(ENGINE, p, tmp_path)
     print(f"glued ({theta:g} deg, mu {mu:g}): {s['outcome']} after {s['distance_d']:.2f} d "
           f"in {series.time.iloc[-1]:.3f} s")

@@ -27,3 +27,14 @@ def test_arrest_curve_vanishes_on_flat_ground_and_grows_with_slope():
 def test_slope_beyond_avalanche_is_refused():
     with pytest.raises(ValueError, match="must lie in"):
         wedge_factor(0.5, 0.6)
+
+
+def test_arrest_at_the_avalanche_angle_uses_the_published_closed_form():
+    theta_a, l_over_d = 29.0, 6.0
+    mu = math.tan(math.radians(theta_a))
+    th = math.radians(theta_a)
+    expected = 2 * l_over_d * math.cos(th) * math.sin(th) * (1 - mu**2) / (0.8**2 * (1 + mu**2))
+    assert arrest_p_star(theta_a, theta_a, l_over_d) == pytest.approx(expected, rel=1e-12)
+    # linear in L/d, as the formula says
+    assert arrest_p_star(25.0, theta_a, 12.0) == pytest.approx(
+        2 * arrest_p_star(25.0, theta_a, 6.0), rel=1e-12)

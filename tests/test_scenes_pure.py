@@ -83,7 +83,45 @@ def test_slider_mass_from_p_star_and_area():
     assert p.mass_kg * 9.81 / (sigma * 2500.0 * 9.81 * 2.2e-3) == pytest.approx(0.6)
     plate = slider_spheres(p)
     span = plate.x.max() - plate.x.min() + 2 * plate.radius.iloc[0]
-    assert span == pytest.approx(p.side_m, rel=0.1)
+    assert span == pytest.approx(p.side_m)  # the sole's outer edges are the plate's side
+
+
+def test_sole_is_flat_at_the_default_pitch():
+    from granbench.scenes.slider import SliderParams, slider_spheres
+
+    p = validate(SliderParams(sigma_star=30.0))
+    plate = slider_spheres(p)
+    xs = sorted(set(plate.x.round(12)))
+    pitch, r = xs[1] - xs[0], float(plate.radius.iloc[0])
+    assert pitch == pytest.approx(0.25 * p.diameter_m, rel=0.05)
+    # the sole's bumps: the dip of the lower envelope midway between two spheres
+    assert r - (r * r - pitch * pitch / 4) ** 0.5 < 0.02 * p.diameter_m
+    assert len(plate) == len(xs) ** 2 and (plate.z == 0.0).all()
+
+
+def test_too_fine_a_sole_is_refused():
+    from granbench.scenes.slider import SliderParams
+
+    with pytest.raises(InputError, match="sole_pitch_d: the sole would have"):
+        validate(SliderParams(sigma_star=900.0, length_d=100.0, width_d=100.0,
+                              sole_pitch_d=0.1))
+
+
+def test_mobile_depth_freezes_only_the_deep_grains():
+    from granbench.scenes import packing
+    from granbench.scenes.bed import BedParams, level_bed
+
+    p = validate(BedParams(mobile_depth_d=2.0))
+    rng = np.random.default_rng(0)
+    n, d = 4000, p.diameter_m
+    cloud = pd.DataFrame({"id": np.arange(1, n + 1), "x": rng.uniform(0, p.lx, n),
+                          "y": rng.uniform(0, p.ly, n), "z": rng.uniform(0, 8 * d, n),
+                          "radius": d / 2, "frozen": False})
+    bed = level_bed(p, cloud)
+    top = packing.surface_height(bed, p.lx, p.ly, d)
+    assert (bed.frozen == ((bed.z < d) | (bed.z < top - 2.0 * d))).all()
+    plain = level_bed(validate(BedParams()), cloud)
+    assert (plain.frozen == (plain.z < d)).all()  # the rough base only
 
 
 @pytest.mark.parametrize("over, words", [

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from slider_checks import check_series, glued_run
+from slider_checks import GLUED_CASES, check_series, glued_params, glued_run
 
 from granbench import contact
 from granbench.engines.yade import ENGINE
@@ -112,7 +112,7 @@ def test_tilt_avalanches_between_15_and_40_deg_and_reruns_identically(
 
 # --- slider ------------------------------------------------------------------------------------
 # One bed for every slider test (theta, P*, friction are not bed parameters: same bed key).
-# 12 x 8 d, ~390 grains, a 36-sphere Sigma* = 9 plate: the bed takes ~13 s, a free slider run
+# 12 x 8 d, ~390 grains, a 81-sphere Sigma* = 9 plate: the bed takes ~13 s, a free slider run
 # ~13 s, a run on glued grains ~2 s.
 SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6,
               sigma_star=9.0, max_time_s=0.5)
@@ -143,18 +143,10 @@ def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> N
     check_series(r.tables["series"], p)
 
 
-@pytest.mark.parametrize("theta, mu, outcome", [
-    # tan(30 deg) = 0.58 > mu = 0.40, yet it stops (after 0.3 d): the plate's d/4 spheres sit in
-    # the hollows between the glued d/2 grains and must climb out of them. Measured: stopped
-    # after 6 d at 40 deg and 3.6 d at 45 deg, slid from 50 deg (LIGGGHTS: the same picture)
-    (30.0, 0.40, "stopped"),
-    (55.0, 0.40, "slid"),
-    # without friction the same roughness does not hold it at 30 deg
-    (30.0, 0.0, "slid"),
-])
+@pytest.mark.parametrize("theta, mu, sigma_star, outcome", GLUED_CASES)
 def test_slider_on_glued_grains(shared: Path, tmp_path: Path, theta: float, mu: float,
-                                outcome: str) -> None:
-    p = SliderParams(**SLIDER, theta_a_deg=theta, delta_theta_deg=0.0, slider_friction=mu)
+                                sigma_star: float, outcome: str) -> None:
+    p = glued_params(SLIDER, theta, mu, sigma_star)
     s, series = glued_run(ENGINE, p, tmp_path)
     assert s["outcome"] == outcome, s
     assert s["track_depth_m"] == 0.0  # nothing gives way under it

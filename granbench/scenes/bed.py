@@ -36,6 +36,8 @@ class BedParams(GrainParams):
     max_settle_s: float = param(2.0, "longest settling time", unit="s", lo=1e-3, hi=100.0)
     relax_s: float = param(0.05, "settling again after leveling (0 = skip)", unit="s", lo=0.0,
                            hi=10.0)
+    mobile_depth_d: float = param(0.0, "freeze grains deeper than this below the surface, in d "
+                                  "(0 = only the rough base is frozen)", lo=0.0, hi=200.0)
 
     @property
     def lx(self) -> float:
@@ -86,9 +88,17 @@ def bed_context(p: BedParams, grains: pd.DataFrame) -> dict[str, Any]:
 
 
 def level_bed(p: BedParams, settled: pd.DataFrame) -> pd.DataFrame:
-    """Level at depth_d d and, for a rough base, freeze the bottom layer."""
-    bed = packing.level(settled, p.depth_d * p.diameter_m)
-    return packing.freeze_base(bed, p.diameter_m) if p.base == "rough" else bed
+    """Level at depth_d d; for a rough base, freeze the bottom layer; with mobile_depth_d,
+    also freeze every grain whose centre lies deeper than that below the leveled surface (the
+    grains a slider or an avalanche at the surface never moves: they cost steps, not physics)."""
+    d = p.diameter_m
+    bed = packing.level(settled, p.depth_d * d)
+    if p.base == "rough":
+        bed = packing.freeze_base(bed, d)
+    if p.mobile_depth_d > 0:
+        deep = bed.z < packing.surface_height(bed, p.lx, p.ly, d) - p.mobile_depth_d * d
+        bed = bed.assign(frozen=bed.frozen | deep)
+    return bed
 
 
 def measure_bed(p: BedParams, bed: pd.DataFrame) -> dict[str, float]:

@@ -1,10 +1,17 @@
 """Scene `slider`: a rigid flat slider gently deposited on a bed tilted at theta_a - dtheta.
 
 User-facing numbers are the paper's: Delta-theta [deg], P* = M g / (Sigma rho g d) and
-Sigma* = Sigma / d^2. Inside, SI: the slider is a square plate of side a = sqrt(Sigma*) d made
-of one layer of touching spheres of diameter d/2 (fine enough to act as a flat sole on grains
-of diameter d), moving as one rigid body of mass M = P* rho d Sigma, with slider-grain friction
-`slider_friction` (0.40 in the paper, measured on glued beads).
+Sigma* = Sigma / d^2. Inside, SI: the slider is a square plate of side a = sqrt(Sigma*) d, its
+sole one layer of overlapping spheres of diameter d spaced `sole_pitch_d` d (the sole's bumps are
+0.016 d high at the default pitch: a flat plate, as the paper's), moving as one rigid body of mass
+M = P* rho d Sigma.
+
+Friction. The paper measured 0.40 as the slider's friction on glued beads: a macroscopic number,
+bed roughness included. `slider_friction` is the plate-grain contact friction; the default 0.20
+reproduces the paper's 0.40 on glued grains (default sizes, LIGGGHTS, packings 0 and 1: the plate
+stopped at 19 deg and slid at 23 deg, tan = 0.34-0.42; with 0.25 it stopped up to 23-27 deg).
+A sole of touching d/2 spheres was tried first: the grain tops nest between its spheres and the
+plate stopped on glued grains up to 45 deg.
 
 The deck tilts gravity to theta at once, lets the bed relax for `relax_s`, places the slider
 at rest `gap_d` d above the highest grain under it, and follows it until it stops (speed below
@@ -38,7 +45,10 @@ class SliderParams(BedParams):
                                    hi=89.0)
     p_star: float = param(0.6, "P* = M g / (Sigma rho g d)", lo=1e-3, lo_open=True, hi=1e3)
     sigma_star: float = param(30.0, "Sigma* = Sigma / d^2", lo=4.0, hi=1e5)
-    slider_friction: float = param(0.40, "slider-grain friction", lo=0.0, hi=10.0)
+    slider_friction: float = param(0.20, "plate-grain contact friction (0.20 gives the "
+                                   "paper's glued-bead friction 0.40)", lo=0.0, hi=10.0)
+    sole_pitch_d: float = param(0.25, "spacing of the sole's spheres (diameter d), in d", lo=0.1,
+                                hi=1.0)
     l_star: float = param(10.0, "slid when the slider moved this far down-slope (in d)",
                           lo=0.1, hi=1e4)
     stop_speed_d_s: float = param(0.05, "stopped below this speed (in d per second)", lo=1e-6,
@@ -69,17 +79,37 @@ class SliderParams(BedParams):
             raise InputError("delta_theta_deg", f"theta = theta_a - Delta-theta must stay "
                              f"above 0; allowed: [0, {self.theta_a_deg:g}) deg")
         limit = (0.5 * min(self.length_d, self.width_d)) ** 2
+        n = sole_count(self.sigma_star, self.sole_pitch_d)
+        if n * n > 40_000:
+            raise InputError("sole_pitch_d", f"the sole would have {n * n} spheres; at most "
+                             f"40000: allowed pitch >= {sole_pitch_min(self.sigma_star):.3g} d "
+                             f"at Sigma* = {self.sigma_star:g}")
         if self.sigma_star > limit:
             raise InputError("sigma_star", f"a slider of Sigma* = {self.sigma_star:g} does not "
                              f"fit the {self.length_d:g} x {self.width_d:g} d box; allowed: "
                              f"[4, {limit:g}] (side at most half the box)")
 
 
+# the paper's glued-bead friction, which the default slider_friction reproduces (docstring)
+GLUED_BED_FRICTION = 0.40
+SOLE_RADIUS_D = 0.5  # sole spheres of diameter d: a pitch of d/4 leaves bumps of 0.016 d
+
+
+def sole_count(sigma_star: float, pitch_d: float) -> int:
+    """Spheres per side of the sole: centres span a - d (the outer edges at +-a/2)."""
+    return max(2, round((math.sqrt(sigma_star) - 1.0) / pitch_d) + 1)
+
+
+def sole_pitch_min(sigma_star: float) -> float:
+    return (math.sqrt(sigma_star) - 1.0) / 199.0
+
+
 def slider_spheres(p: SliderParams) -> pd.DataFrame:
-    """Plate spheres relative to the plate centre (x, y; z = 0), radius d/4."""
-    r = p.diameter_m / 4
-    n = max(2, round(p.side_m / (2 * r)))
-    g = (np.arange(n) - (n - 1) / 2) * (p.side_m / n)
+    """Sole spheres (radius d/2) relative to the plate centre (x, y; z = 0), on a square grid
+    whose outer edges are the plate's side a."""
+    r = SOLE_RADIUS_D * p.diameter_m
+    n = sole_count(p.sigma_star, p.sole_pitch_d)
+    g = np.linspace(-(p.side_m / 2 - r), p.side_m / 2 - r, n)
     x, y = (c.ravel() for c in np.meshgrid(g, g, indexing="ij"))
     return pd.DataFrame({"x": x, "y": y, "z": 0.0, "radius": r})
 
@@ -123,7 +153,7 @@ def slider_outcome(series: pd.DataFrame, p: SliderParams, surface_z: float
     sank below the bed surface)."""
     s = series.sort_values("time")
     dist = float(s.x.iloc[-1] - s.x.iloc[0])
-    sole = float(s.z.iloc[-1]) - p.diameter_m / 4
+    sole = float(s.z.iloc[-1]) - SOLE_RADIUS_D * p.diameter_m  # the sole's lowest point
     slid = dist >= p.l_star * p.diameter_m
     return {"outcome": "slid" if slid else "stopped", "distance_m": dist,
             "distance_d": dist / p.diameter_m, "track_depth_m": max(0.0, surface_z - sole),

@@ -1,10 +1,18 @@
-"""From records to the paper's quantities: sliding probability with Wilson intervals."""
+"""From records to the paper's quantities: sliding probability with Wilson intervals, P*_s
+(the P* of maximum sliding) with a bootstrap interval, the point-load threshold curve, the
+drag friction curve mu(P*) and the ant-mass scale P* ~ m^(1/3)."""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import pandas as pd
+
+# The paper's ant data (its fig. 6): capture is most likely around 2 mg, which it matches with
+# the minimum of stability at P*_s ~ 0.6; with scale-invariant ants P* ~ m^(1/3).
+ANT_MASS_REF_MG = 2.0
+ANT_P_STAR_REF = 0.6
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -30,3 +38,140 @@ def sliding_probability(table: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
                      "phi": k / n if n else math.nan, "phi_lo": lo, "phi_hi": hi,
                      "failed": int((g.status != "ok").sum())})
     return pd.DataFrame(rows)
+
+
+def peak_log_p(x: np.ndarray, phi: np.ndarray) -> tuple[float, bool]:
+    """log10 P* of the maximum of phi(x) on a grid x = log10 P* (sorted): the vertex of the
+    parabola through the largest value and its two neighbours, kept between them. Ties take the
+    middle one of the tied points. Returns (x_s, at_edge); NaN when nothing slid."""
+    ok = np.isfinite(phi)
+    x, phi = x[ok], phi[ok]
+    if not len(phi) or phi.max() <= 0.0:
+        return math.nan, False
+    ties = np.flatnonzero(phi == phi.max())
+    j = int(ties[len(ties) // 2])
+    if j == 0 or j == len(x) - 1:
+        return float(x[j]), True
+    (x0, x1, x2), (y0, y1, y2) = x[j - 1:j + 2], phi[j - 1:j + 2]
+    den = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0)
+    if den == 0.0:  # a flat top of three points: its middle
+        return float(x1), False
+    xv = x1 - 0.5 * ((x1 - x0) ** 2 * (y1 - y2) - (x1 - x2) ** 2 * (y1 - y0)) / den
+    return float(min(max(xv, x0), x2)), False
+
+
+def _outcome_matrix(g: pd.DataFrame, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per packing (row) and grid P* (column): ok runs and slid runs (0/1 counts)."""
+    ok = g[g.status == "ok"]
+    seeds = np.sort(ok.seed.unique())
+    n = np.zeros((len(seeds), len(xs)))
+    k = np.zeros_like(n)
+    si = {s: i for i, s in enumerate(seeds)}
+    xi = {float(v): i for i, v in enumerate(xs)}
+    for s, p, out in zip(ok.seed, ok.p_star, ok.outcome, strict=True):
+        n[si[s], xi[float(p)]] += 1
+        k[si[s], xi[float(p)]] += out == "slid"
+    return n, k
+
+
+def p_star_s(table: pd.DataFrame, n_boot: int = 1000, level: float = 0.95,
+             seed: int = 0) -> pd.DataFrame:
+    """P*_s, the P* of maximum sliding probability, at each Delta-theta, with an interval.
+
+    Estimator: phi(log10 P*) per Delta-theta from the ok runs, then the vertex of the parabola
+    through the grid maximum and its two neighbours (`peak_log_p`), so P*_s can fall between
+    grid values. Interval: bootstrap over packings: the seeds are resampled with replacement
+    (a packing keeps all its runs, since runs on one bed are not independent), the estimator
+    is recomputed on each of `n_boot` resamples and the central `level` percentiles of log10
+    P*_s are taken. A maximum on the first or last grid P* is flagged `at_edge` (the true
+    P*_s may lie beyond the grid: its interval is then only a bound). Resamples in which
+    nothing slid give no P*_s and are left out (their share: `boot_empty`).
+    """
+    rng = np.random.default_rng(seed)
+    if "outcome" not in table:  # every run failed: no run has an outcome
+        table = table.assign(outcome="")
+    rows = []
+    for dt, g in table.groupby("delta_theta_deg", sort=True):
+        ps = np.sort(g.p_star.astype(float).unique())
+        xs = np.log10(ps)
+        n, k = _outcome_matrix(g, ps)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            phi = k.sum(0) / n.sum(0)
+        x_s, edge = peak_log_p(xs, phi)
+        row = {"delta_theta_deg": float(dt), "p_star_s": 10 ** x_s, "p_star_s_lo": math.nan,
+               "p_star_s_hi": math.nan, "phi_max": float(np.nanmax(phi)) if np.isfinite(phi).any()
+               else math.nan, "at_edge": edge, "packings": len(n), "boot_empty": math.nan}
+        if len(n) and math.isfinite(x_s):
+            w = rng.multinomial(len(n), np.full(len(n), 1.0 / len(n)), size=n_boot)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                phis = (w @ k) / (w @ n)
+            boot = np.array([peak_log_p(xs, f)[0] for f in phis])
+            good = boot[np.isfinite(boot)]
+            tail = 50.0 * (1.0 - level)
+            if len(good):
+                lo, hi = np.percentile(good, [tail, 100.0 - tail])
+                row.update(p_star_s_lo=10 ** lo, p_star_s_hi=10 ** hi)
+            row["boot_empty"] = 1.0 - len(good) / n_boot
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def threshold_curve(table: pd.DataFrame) -> pd.DataFrame:
+    """Point-load scene: the threshold P* at each Delta-theta over packings (mean, standard
+    deviation, median, min, max of the destabilized runs) and how many runs reached the
+    criterion before p_star_max (`destabilized` of `ok`)."""
+    if "p_star" not in table:  # every run failed: no summary
+        table = table.assign(p_star=math.nan)
+    rows = []
+    for dt, g in table.groupby("delta_theta_deg", sort=True):
+        ok = g[g.status == "ok"]
+        flag = ok.get("destabilized", pd.Series(True, index=ok.index)).astype(bool)
+        p = ok.p_star.astype(float)[flag & np.isfinite(ok.p_star.astype(float))]
+        rows.append({"delta_theta_deg": float(dt), "ok": len(ok), "destabilized": len(p),
+                     "p_star_mean": p.mean(), "p_star_std": p.std(ddof=1) if len(p) > 1 else
+                     0.0 if len(p) else math.nan, "p_star_median": p.median(),
+                     "p_star_min": p.min(), "p_star_max": p.max(),
+                     "failed": int((g.status != "ok").sum())})
+    return pd.DataFrame(rows)
+
+
+def mu_curve(table: pd.DataFrame) -> pd.DataFrame:
+    """Drag scene: the friction coefficient mu at each P* over packings. The spread is the
+    standard deviation over packings; with one packing, the run's own `mu_std` (fluctuation
+    along the drag) when the summary has it. Tolerant of missing columns: no `mu` gives an
+    empty table."""
+    cols = ["p_star", "n", "mu_mean", "mu_spread", "mu_min", "mu_max", "failed"]
+    if "mu" not in table or "p_star" not in table:
+        return pd.DataFrame(columns=cols)
+    rows = []
+    for p, g in table.groupby("p_star", sort=True):
+        ok = g[(g.status == "ok") & np.isfinite(g.mu.astype(float))]
+        mu = ok.mu.astype(float)
+        if len(mu) > 1:
+            spread = float(mu.std(ddof=1))
+        elif len(mu) == 1 and "mu_std" in ok:
+            spread = float(ok.mu_std.iloc[0])
+        else:
+            spread = math.nan
+        rows.append({"p_star": float(p), "n": len(mu), "mu_mean": mu.mean(),
+                     "mu_spread": spread, "mu_min": mu.min(), "mu_max": mu.max(),
+                     "failed": int(len(g) - len(ok))})
+    return pd.DataFrame(rows, columns=cols)
+
+
+def mu_minimum(curve: pd.DataFrame) -> tuple[float, float]:
+    """(P*, mu) at the smallest mean mu, refined like P*_s by a parabola in log10 P* (the
+    paper finds the minimum near P*_s ~ 0.6)."""
+    c = curve.dropna(subset=["mu_mean"]).sort_values("p_star")
+    if not len(c):
+        return math.nan, math.nan
+    x = np.log10(c.p_star.to_numpy(float))
+    x_min, _ = peak_log_p(x, c.mu_mean.max() - c.mu_mean.to_numpy(float) + 1e-12)
+    return 10 ** x_min, float(np.interp(x_min, x, c.mu_mean.to_numpy(float)))
+
+
+def ant_mass_mg(p_star: float | np.ndarray, p_ref: float = ANT_P_STAR_REF,
+                m_ref_mg: float = ANT_MASS_REF_MG) -> float | np.ndarray:
+    """The ant mass [mg] with the same P* for a scale-invariant ant (P* ~ m^(1/3)), scaled so
+    that P* = p_ref is m_ref_mg (the paper: the capture maximum, 2 mg, at P*_s ~ 0.6)."""
+    return m_ref_mg * (np.asarray(p_star, float) / p_ref) ** 3

@@ -1,4 +1,7 @@
-"""Figures and a self-contained HTML page from a study directory."""
+"""A self-contained HTML report (figures inlined as data URIs) and its tables from a study
+directory, by scene: slider (sliding probability, iso-probability curves, P*_s), point-load
+(threshold P* vs Delta-theta) and drag (mu(P*)); with the engine comparison when the records
+come from more than one engine. Every page names the engines, their versions and the time."""
 
 from __future__ import annotations
 
@@ -7,105 +10,183 @@ import html
 import json
 import math
 from pathlib import Path
+from typing import Any
 
-import matplotlib.pyplot as plt  # without a display matplotlib falls back to Agg
-import numpy as np
 import pandas as pd
-from matplotlib.ticker import FuncFormatter
 
-from granbench.scenes.slider import SliderParams
-from granbench.study import rim
-from granbench.study.analysis import sliding_probability
+from granbench.errors import InputError
+from granbench.scenes.slider import GLUED_BED_FRICTION, SliderParams
+from granbench.study import compare, figures
+from granbench.study.analysis import (
+    ANT_MASS_REF_MG,
+    ANT_P_STAR_REF,
+    mu_curve,
+    mu_minimum,
+    p_star_s,
+    sliding_probability,
+    threshold_curve,
+)
 from granbench.study.store import Store
 
-
-def diagram(phi: pd.DataFrame, keys: list[str], title: str, path: Path,
-            theta_a: float | None = None, l_over_d: float | None = None,
-            mu_slider: float | None = None) -> Path:
-    """Sliding probability in the (Delta-theta, P*) plane (P* on a log axis) with
-    iso-probability curves, the rim model's arrest curve and the Amontons-Coulomb limit when
-    theta_a is known; a phi(x) curve when the grid has one parameter."""
-    fig, ax = plt.subplots(figsize=(6.0, 4.5), dpi=120)
-    if set(keys) >= {"delta_theta_deg", "p_star"}:
-        # iso-probability curves interpolated in (Delta-theta, log10 P*): the axis is drawn in
-        # log10 P* with ticks labelled in P*
-        grid = phi.groupby(["p_star", "delta_theta_deg"]).phi.mean().unstack()
-        xs, ys = grid.columns.to_numpy(float), np.log10(grid.index.to_numpy(float))
-        sc = ax.scatter(phi.delta_theta_deg, np.log10(phi.p_star), c=phi.phi, cmap="viridis",
-                        vmin=0, vmax=1, s=90, edgecolors="k", zorder=3)
-        if len(xs) > 1 and len(ys) > 1:
-            z = np.ma.masked_invalid(grid.to_numpy(float))
-            cs = ax.contour(xs, ys, z, levels=[0.2, 0.4, 0.6, 0.8], colors="k", linewidths=1.0)
-            ax.clabel(cs, fmt="%.1f", fontsize=8)
-        if theta_a is not None and l_over_d is not None:
-            dts = np.linspace(max(0.05, xs.min()), max(xs.max(), 0.1), 100)
-            arrest = [rim.arrest_p_star(theta_a - t, theta_a, l_over_d) for t in dts]
-            ax.plot(dts, np.log10(arrest), "r--", lw=1.2,
-                    label=f"rim arrest (paper, L/d = {l_over_d:.1f})")
-            if mu_slider is not None and math.degrees(math.atan(mu_slider)) < theta_a:
-                ax.axvline(theta_a - math.degrees(math.atan(mu_slider)), color="grey", ls=":",
-                           label=f"Amontons-Coulomb, mu = {mu_slider:g}")
-            ax.legend(fontsize=7, loc="lower right")
-        ax.set_yticks(ys)  # the grid's own P* values, labelled in P*
-        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{10 ** v:.3g}"))
-        ax.margins(0.08)
-        ax.set_xlabel(r"$\Delta\theta = \theta_a - \theta$ [deg]")
-        ax.set_ylabel(r"$P^* = P / \rho g d$ (log scale)")
-        fig.colorbar(sc, ax=ax, label=r"sliding probability $\varphi$")
-    else:
-        key = keys[0]
-        ax.errorbar(phi[key], phi.phi, yerr=[phi.phi - phi.phi_lo, phi.phi_hi - phi.phi],
-                    fmt="o-", capsize=3)
-        ax.set_xlabel(key)
-        ax.set_ylabel(r"sliding probability $\varphi$")
-        ax.set_ylim(-0.05, 1.05)
-    ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+# kept importable under its old name
+diagram = figures.diagram
+STYLE = """body{font-family:sans-serif;max-width:64em;margin:2em auto}
+table{border-collapse:collapse}td,th{border:1px solid #999;padding:2px 6px}
+img{max-width:100%}"""
 
 
-def write_report(root: Path) -> Path:
+def _img(png: Path, alt: str) -> str:
+    data = base64.b64encode(png.read_bytes()).decode()
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+
+
+def _table(df: pd.DataFrame) -> str:
+    return df.to_html(index=False, float_format=lambda v: f"{v:.4g}", na_rep="")
+
+
+def _by_engine(runs: pd.DataFrame, fn: Any) -> pd.DataFrame:
+    """fn(table of one engine) for each engine, with an engine column first."""
+    parts = [fn(g).assign(engine=e) for e, g in runs.groupby("engine", sort=True)]
+    if not parts:
+        return pd.DataFrame()
+    df = pd.concat(parts, ignore_index=True)
+    return df[["engine"] + [c for c in df.columns if c != "engine"]]
+
+
+def engines_line(runs: pd.DataFrame, tilts: pd.DataFrame) -> str:
+    """'liggghts 3.8.0 (12 runs, 40 s engine time, median 3.1 s/run); reference ...'"""
+    every = pd.concat([runs, tilts], ignore_index=True) if len(tilts) else runs
+    parts = []
+    for engine, g in every.groupby("engine", sort=True):
+        versions = ", ".join(sorted({str(v) for v in g.engine_version if v})) or "?"
+        parts.append(f"{engine} {versions} ({len(g)} runs, {g.wall_s.sum():.0f} s engine "
+                     f"time, median {g.wall_s.median():.2f} s per run)")
+    return "; ".join(parts)
+
+
+def theta_a_of(spec: dict[str, Any], tilts: pd.DataFrame) -> float | None:
+    ok = tilts[tilts.status == "ok"] if len(tilts) else tilts
+    if len(ok):
+        return float(ok.theta_a_deg.mean())
+    return None if spec.get("theta_a", "tilt") == "tilt" else float(spec["theta_a"])
+
+
+def slider_section(spec: dict[str, Any], runs: pd.DataFrame, keys: list[str],
+                   theta_a: float | None, out: Path, title: str, ant: bool) -> str:
+    """phi.csv and p_star_s.csv (with an engine column), diagram.png (the first engine) and
+    diagram-<engine>.png for the others."""
+    phi = _by_engine(runs, lambda g: sliding_probability(g, keys))
+    phi.to_csv(out / "phi.csv", index=False)
+    two_d = {"delta_theta_deg", "p_star"} <= set(keys)
+    ps = _by_engine(runs, p_star_s) if two_d else pd.DataFrame()
+    if two_d:
+        ps.to_csv(out / "p_star_s.csv", index=False)
+    defaults = SliderParams()
+    sigma = float(spec.get("fixed", {}).get("sigma_star", defaults.sigma_star))
+    # The Amontons-Coulomb line needs the slider's macroscopic friction on glued grains: the
+    # default contact friction was calibrated to the paper's 0.40 (scenes/slider.py); for any
+    # other contact friction that number has not been measured, so no line is drawn.
+    contact_mu = float(spec.get("fixed", {}).get("slider_friction", defaults.slider_friction))
+    mu = GLUED_BED_FRICTION if contact_mu == defaults.slider_friction else None
+    body = []
+    for i, engine in enumerate(sorted(phi.engine.unique())):
+        name = "diagram.png" if i == 0 else f"diagram-{engine}.png"
+        sub = ps[ps.engine == engine] if len(ps) else None
+        png = figures.diagram(phi[phi.engine == engine], keys, f"{title} [{engine}]",
+                              out / name, theta_a, math.sqrt(sigma), mu, sub, ant and two_d)
+        body.append(_img(png, f"stability diagram, {engine}"))
+    text = ""
+    if ant and two_d:
+        text = (f"<p>Right-hand axis: the mass of a scale-invariant ant exerting the same P* "
+                f"(P* ~ m<sup>1/3</sup>), scaled so that P* = {ANT_P_STAR_REF:g} is "
+                f"{ANT_MASS_REF_MG:g} mg: the paper matches the capture maximum of ants in "
+                f"antlion traps (about 2 mg) with P*<sub>s</sub> ~ 0.6. Relative scale: "
+                f"m / m<sub>ref</sub> = (P* / {ANT_P_STAR_REF:g})<sup>3</sup>.</p>")
+    if len(ps):
+        body.append("<h2>P*<sub>s</sub>: P* of maximum sliding per Delta-theta</h2><p>Vertex "
+                    "of the parabola in log10 P* through the largest phi and its two "
+                    "neighbours; 95 % interval from a bootstrap over packings (seeds "
+                    "resampled with replacement). at_edge: the maximum is on the grid's "
+                    "first or last P*, so P*<sub>s</sub> may lie beyond it. The paper finds "
+                    "P*<sub>s</sub> ~ 0.6.</p>" + _table(ps))
+    return (text + "".join(body) + "<h2>Sliding probability (Wilson 95 % intervals)</h2>"
+            + _table(phi))
+
+
+def point_load_section(runs: pd.DataFrame, out: Path, title: str) -> str:
+    curve = _by_engine(runs, threshold_curve)
+    curve.to_csv(out / "threshold.csv", index=False)
+    png = figures.threshold_figure(curve, runs, title, out / "threshold.png")
+    return (_img(png, "point-load threshold") + "<h2>Threshold P* of the point load (mean, "
+            "standard deviation over packings; destabilized: runs whose slope moved by the "
+            "criterion before p_star_max)</h2>" + _table(curve))
+
+
+def drag_section(runs: pd.DataFrame, out: Path, title: str) -> str:
+    curve = _by_engine(runs, mu_curve)
+    curve.to_csv(out / "mu.csv", index=False)
+    minima = {e: mu_minimum(g) for e, g in curve.groupby("engine")} if len(curve) else {}
+    png = figures.mu_figure(curve, title, out / "mu.png", minima)
+    found = "; ".join(f"{e}: mu = {m:.3g} at P* = {p:.3g}" for e, (p, m) in minima.items()
+                      if math.isfinite(p))
+    return (_img(png, "friction coefficient against P*") + f"<p>Minimum of mu (parabola in "
+            f"log10 P* through the smallest mean and its neighbours): {found or 'none'}; the "
+            f"paper finds it near P* ~ 0.6.</p><h2>Friction coefficient per P* (spread: "
+            f"standard deviation over packings, or the run's mu_std with one packing)</h2>"
+            + _table(curve))
+
+
+def write_report(root: Path, ant_axis: bool = True) -> Path:
+    """root/report/: index.html and the scene's PNG and CSV files."""
+    root = Path(root)
     store = Store(root)
-    spec = json.loads((root / "study.json").read_text())
-    keys = sorted(spec["grid"])
-    runs = store.table(spec["scene"])
+    try:
+        spec = json.loads((root / "study.json").read_text())
+    except FileNotFoundError:
+        raise InputError("DIR", f"{root} is not a study directory (no study.json)") from None
+    kind = spec["scene"]
+    runs = store.table(kind)
+    if not len(runs):
+        raise InputError("DIR", f"{root}: no {kind} runs recorded yet")
+    keys = compare.point_keys(store, kind) or sorted(spec["grid"])
     out = root / "report"
     out.mkdir(exist_ok=True)
-    phi = sliding_probability(runs, keys)
-    phi.to_csv(out / "phi.csv", index=False)
     tilts = store.table("tilt")
-    engine = ", ".join(sorted(set(runs.engine) | set(tilts.get("engine", []))))
-    versions = ", ".join(sorted({v for v in runs.engine_version if v}))
-    title = f"{spec['name']}: {spec['scene']} on {engine} ({versions}), " \
-            f"{spec['repeats']} packings"
-    tilts_ok = tilts[tilts.status == "ok"] if len(tilts) else tilts
-    theta_a = float(tilts_ok.theta_a_deg.mean()) if len(tilts_ok) else (
-        float(spec["theta_a"]) if spec["theta_a"] != "tilt" else None)
-    defaults = SliderParams()
-    sigma = float(spec["fixed"].get("sigma_star", defaults.sigma_star))
-    mu = float(spec["fixed"].get("slider_friction", defaults.slider_friction))
-    png = diagram(phi, keys, title, out / "diagram.png", theta_a, math.sqrt(sigma), mu)
-    img = base64.b64encode(png.read_bytes()).decode()
-    wall = float(runs.wall_s.sum() + (tilts.wall_s.sum() if len(tilts) else 0.0))
+    engines = sorted(set(runs.engine) | (set(tilts.engine) if len(tilts) else set()))
+    title = f"{spec['name']}: {kind} on {', '.join(engines)}, {spec['repeats']} packings"
+    theta_a = theta_a_of(spec, tilts)
+    if kind == "slider":
+        body = slider_section(spec, runs, keys, theta_a, out, title, ant_axis)
+    elif kind in ("point-load", "point_load"):
+        body = point_load_section(runs, out, title)
+    elif kind == "drag":
+        body = drag_section(runs, out, title)
+    else:
+        body = "<h2>Runs</h2>" + _table(runs.drop(columns=["id"]))
     theta = ""
     if len(tilts):
-        ok = tilts[tilts.status == "ok"]
-        theta = (f"<p>Avalanche angle per packing (tilt scene): "
-                 f"{', '.join(f'{t:.2f}' for t in ok.theta_a_deg)} deg; mean "
-                 f"{ok.theta_a_deg.mean():.2f} deg.</p>")
+        for engine, g in tilts.groupby("engine", sort=True):
+            ok = g[g.status == "ok"].theta_a_deg.astype(float)
+            theta += (f"<p>Avalanche angle per packing (tilt scene, {html.escape(engine)}): "
+                      f"{', '.join(f'{t:.2f}' for t in ok)} deg; mean {ok.mean():.2f} deg."
+                      "</p>")
+    elif theta_a is not None:
+        theta = f"<p>Avalanche angle fixed by the study file: {theta_a:.2f} deg.</p>"
+    if len(set(runs.engine)) > 1:
+        c = compare.compare_tables(store, kind)
+        png = figures.compare_figure(c.points, c.keys, c.value, f"{spec['name']}: engines",
+                                     out / "compare.png")
+        body += compare.section(c, png)
     failed = runs[runs.status != "ok"]
+    cols = ["id", "engine", "status"] + [k for k in keys if k in runs]
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>{html.escape(title)}
-</title><style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}
-table{{border-collapse:collapse}}td,th{{border:1px solid #999;padding:2px 6px}}</style>
-</head><body><h1>{html.escape(spec['name'])}</h1>
-<p>{html.escape(title)}. Runs: {len(runs)} ({len(failed)} failed); engine time
-{wall:.0f} s.</p>{theta}
-<img alt="stability diagram" src="data:image/png;base64,{img}">
-<h2>Sliding probability (Wilson 95 % intervals)</h2>{phi.to_html(index=False)}
-<h2>Failed runs</h2>{failed[["id", "status"] + keys].to_html(index=False)
-                     if len(failed) else "<p>none</p>"}
+</title><style>{STYLE}</style></head><body><h1>{html.escape(spec['name'])}</h1>
+<p>{html.escape(title)}. Engines: {html.escape(engines_line(runs, tilts))}. Runs: {len(runs)}
+{html.escape(kind)} ({len(failed)} failed){f" + {len(tilts)} tilt" if len(tilts) else ""};
+engine time {runs.wall_s.sum() + (tilts.wall_s.sum() if len(tilts) else 0.0):.0f} s (sum of
+the runs' wall times).</p>{theta}
+{body}
+<h2>Failed runs</h2>{_table(failed[cols]) if len(failed) else "<p>none</p>"}
 <h2>Study</h2><pre>{html.escape(json.dumps(spec, indent=1))}</pre></body></html>"""
     (out / "index.html").write_text(page)
     return out / "index.html"

@@ -1,0 +1,234 @@
+"""Engine comparison of one study directory whose records come from several engines.
+
+Per grid point and engine: the study's measured quantity with an interval (slider: sliding
+probability, Wilson 95 %; point-load: threshold P*; drag: mu; both mean +- 1.96 standard
+errors over packings). Per point and pair of engines an agreement flag:
+
+- proportions (slider): two-sided Fisher exact test of the two engines' slid/ok counts, agree
+  when p >= 0.05 (exact at the few packings a study has, where a normal two-proportion test
+  is not valid); whether the Wilson intervals overlap is reported beside it;
+- means (point-load, drag): agree when |difference| <= 1.96 sqrt(se_a^2 + se_b^2) (a z test at
+  5 %); not testable (agree empty) with fewer than two packings on either side.
+
+Also theta_a per engine (mean, spread over packings) and wall time per engine and kind
+(median per run, total).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import itertools
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from granbench.errors import InputError
+from granbench.study import figures
+from granbench.study.analysis import wilson
+from granbench.study.store import Store
+
+ALPHA = 0.05
+Z = 1.96
+# the quantity compared per scene: (column, label)
+QUANTITY = {"slider": ("phi", "sliding probability"),
+            "point-load": ("p_star", "threshold P*"), "point_load": ("p_star", "threshold P*"),
+            "drag": ("mu", "friction coefficient mu")}
+
+
+@dataclass(frozen=True)
+class Comparison:
+    kind: str
+    keys: list[str]
+    value: str  # the compared column of `points`
+    points: pd.DataFrame  # keys, engine, n, value, value_lo, value_hi, failed, agree
+    agreement: pd.DataFrame  # keys, engine_a, engine_b, value_a, value_b, p_value, agree
+    theta_a: pd.DataFrame  # engine, packings, mean, std, min, max (deg)
+    timing: pd.DataFrame  # engine, kind, runs, ok, failed, median_wall_s, total_wall_s
+    versions: dict[str, str]
+
+
+def fisher_exact(k1: int, n1: int, k2: int, n2: int) -> float:
+    """Two-sided Fisher exact p-value of k1/n1 against k2/n2 (tables at most as likely as
+    the observed one)."""
+    if n1 == 0 or n2 == 0:
+        return math.nan
+    total, slid = n1 + n2, k1 + k2
+    denom = math.comb(total, slid)
+
+    def prob(x: int) -> float:
+        return math.comb(n1, x) * math.comb(n2, slid - x) / denom
+
+    observed = prob(k1)
+    support = range(max(0, slid - n2), min(slid, n1) + 1)
+    return min(1.0, sum(p for x in support if (p := prob(x)) <= observed * (1 + 1e-9)))
+
+
+def main_kind(store: Store) -> str:
+    """The study's scene: study.json's, else the most frequent kind of record but tilt."""
+    spec = store.root / "study.json"
+    if spec.exists():
+        return str(json.loads(spec.read_text())["scene"])
+    kinds = pd.Series([r["kind"] for r in store.records() if r["kind"] != "tilt"])
+    if not len(kinds):
+        raise ValueError(f"{store.root}: no runs to compare")
+    return str(kinds.value_counts().index[0])
+
+
+def point_keys(store: Store, kind: str) -> list[str]:
+    return sorted({k for r in store.records() if r["kind"] == kind for k in r.get("point", {})})
+
+
+def _proportions(runs: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    rows = []
+    for point, g in runs.groupby(keys + ["engine"], sort=True):
+        ok = g[g.status == "ok"]
+        n, k = len(ok), int((ok.get("outcome") == "slid").sum()) if len(ok) else 0
+        lo, hi = wilson(k, n)
+        rows.append({**dict(zip(keys + ["engine"], point, strict=True)), "n": n, "slid": k,
+                     "phi": k / n if n else math.nan, "phi_lo": lo, "phi_hi": hi,
+                     "failed": len(g) - n})
+    return pd.DataFrame(rows)
+
+
+def _means(runs: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame:
+    rows = []
+    for point, g in runs.groupby(keys + ["engine"], sort=True):
+        ok = g[g.status == "ok"]
+        v = pd.to_numeric(ok.get(value, pd.Series(dtype=float)), errors="coerce")
+        v = v[v.abs() < math.inf]
+        mean = v.mean()
+        se = v.std(ddof=1) / math.sqrt(len(v)) if len(v) > 1 else math.nan
+        rows.append({**dict(zip(keys + ["engine"], point, strict=True)), "n": len(v),
+                     value: mean, f"{value}_std": v.std(ddof=1) if len(v) > 1 else math.nan,
+                     f"{value}_se": se, f"{value}_lo": mean - Z * se if se == se else mean,
+                     f"{value}_hi": mean + Z * se if se == se else mean,
+                     "failed": len(g) - len(ok)})
+    return pd.DataFrame(rows)
+
+
+def _pairs(points: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame:
+    rows = []
+    for point, g in points.groupby(keys, sort=True):
+        values = point if isinstance(point, tuple) else (point,)
+        by = {r["engine"]: r for r in g.to_dict("records")}
+        for a, b in itertools.combinations(sorted(by), 2):
+            ra, rb = by[a], by[b]
+            overlap = ra[f"{value}_lo"] <= rb[f"{value}_hi"] and \
+                rb[f"{value}_lo"] <= ra[f"{value}_hi"]
+            if value == "phi":
+                p = fisher_exact(ra["slid"], ra["n"], rb["slid"], rb["n"])
+                agree = bool(p >= ALPHA) if p == p else None
+                test = "Fisher exact"
+            else:
+                se = math.hypot(ra[f"{value}_se"], rb[f"{value}_se"])
+                diff = abs(ra[value] - rb[value])
+                p = math.erfc(diff / se / math.sqrt(2)) if se > 0 else math.nan
+                agree = bool(diff <= Z * se) if se == se and se > 0 else None
+                test = "z on means" if agree is not None else "n < 2: not testable"
+            rows.append({**dict(zip(keys, values, strict=True)), "engine_a": a,
+                         "engine_b": b, f"{value}_a": ra[value], f"{value}_b": rb[value],
+                         "n_a": ra["n"], "n_b": rb["n"], "test": test, "p_value": p,
+                         "intervals_overlap": bool(overlap), "agree": agree})
+    return pd.DataFrame(rows)
+
+
+def compare_tables(store: Store, kind: str | None = None) -> Comparison:
+    """Per point and engine, per point and engine pair, theta_a and wall time per engine."""
+    kind = kind or main_kind(store)
+    keys = point_keys(store, kind)
+    runs = store.table(kind)
+    if not len(runs):
+        raise InputError("DIR", f"{store.root}: no {kind} runs recorded yet")
+    value = QUANTITY.get(kind, ("phi", ""))[0]
+    if value == "phi":
+        points = _proportions(runs, keys)
+    else:
+        # the threshold P* of a point-load run is a summary value, not the grid's
+        points = _means(runs, [k for k in keys if k != value], value)
+        keys = [k for k in keys if k != value]
+    agreement = _pairs(points, keys, value)
+    flags = (agreement.groupby(keys).agree.agg(lambda a: None if a.isna().all()
+                                               else bool(a.dropna().all()))
+             if len(agreement) else pd.Series(dtype=object, name="agree"))
+    points = points.merge(flags.rename("agree").reset_index(), on=keys, how="left") \
+        if len(flags) else points.assign(agree=None)
+    tilts = store.table("tilt")
+    theta_rows = []
+    for engine, g in (tilts.groupby("engine", sort=True) if len(tilts) else []):
+        t = g[g.status == "ok"].theta_a_deg.astype(float)
+        theta_rows.append({"engine": engine, "packings": len(t), "mean_deg": t.mean(),
+                           "std_deg": t.std(ddof=1) if len(t) > 1 else math.nan,
+                           "min_deg": t.min(), "max_deg": t.max(),
+                           "failed": int((g.status != "ok").sum())})
+    every = pd.concat([runs.assign(kind=kind), tilts.assign(kind="tilt")]
+                      if len(tilts) else [runs.assign(kind=kind)], ignore_index=True)
+    timing = []
+    for (engine, k), g in every.groupby(["engine", "kind"], sort=True):
+        timing.append({"engine": engine, "kind": k, "runs": len(g),
+                       "ok": int((g.status == "ok").sum()), "failed": int((g.status != "ok")
+                                                                        .sum()),
+                       "median_wall_s": float(g.wall_s.median()),
+                       "total_wall_s": float(g.wall_s.sum())})
+    for engine, g in every.groupby("engine", sort=True):
+        timing.append({"engine": engine, "kind": "all", "runs": len(g),
+                       "ok": int((g.status == "ok").sum()),
+                       "failed": int((g.status != "ok").sum()),
+                       "median_wall_s": float(g.wall_s.median()),
+                       "total_wall_s": float(g.wall_s.sum())})
+    versions = {e: ", ".join(sorted({str(v) for v in g.engine_version if v}))
+                for e, g in every.groupby("engine")}
+    return Comparison(kind, keys, value, points, agreement, pd.DataFrame(theta_rows),
+                      pd.DataFrame(timing), versions)
+
+
+def _table(df: pd.DataFrame) -> str:
+    return df.to_html(index=False, float_format=lambda v: f"{v:.4g}", na_rep="")
+
+
+def section(c: Comparison, png: Path) -> str:
+    """The comparison as an HTML fragment with the figure inlined (data URI)."""
+    label = QUANTITY.get(c.kind, (c.value, c.value))[1]
+    img = base64.b64encode(png.read_bytes()).decode()
+    testable = c.agreement.agree.notna().sum() if len(c.agreement) else 0
+    agree = int(c.agreement.agree.eq(True).sum()) if len(c.agreement) else 0
+    engines = "; ".join(f"{html.escape(e)} {html.escape(v)}" for e, v in c.versions.items())
+    rule = ("two-sided Fisher exact test on slid/ok counts, agree when p &ge; 0.05"
+            if c.value == "phi" else "agree when |difference| &le; 1.96 combined standard "
+            "errors (z test at 5 %)")
+    theta = _table(c.theta_a) if len(c.theta_a) else "<p>theta_a fixed by the study " \
+        "file (no tilt runs)</p>"
+    return f"""<h2>Engine comparison: {html.escape(label)}</h2>
+<p>Engines: {engines}. Agreement per point and engine pair: {rule}. {agree} of {testable}
+testable comparisons agree.</p>
+<img alt="engine comparison" src="data:image/png;base64,{img}">
+<h3>Per grid point and engine</h3>{_table(c.points)}
+<h3>Per grid point and engine pair</h3>{_table(c.agreement)}
+<h3>Avalanche angle per engine [deg]</h3>{theta}
+<h3>Wall time per engine</h3>{_table(c.timing)}"""
+
+
+def write_compare(root: Path, c: Comparison | None = None) -> Path:
+    """root/compare/: index.html (self-contained), compare.png, points.csv, agreement.csv,
+    theta_a.csv, timing.csv. Returns the page's path."""
+    root = Path(root)
+    c = c or compare_tables(Store(root))
+    out = root / "compare"
+    out.mkdir(exist_ok=True)
+    for name, df in (("points", c.points), ("agreement", c.agreement),
+                     ("theta_a", c.theta_a), ("timing", c.timing)):
+        df.to_csv(out / f"{name}.csv", index=False)
+    engines = ", ".join(c.versions)
+    png = figures.compare_figure(c.points, c.keys, c.value,
+                                 f"{root.name}: {c.kind} on {engines}", out / "compare.png")
+    title = f"{root.name}: engine comparison ({c.kind}; {engines})"
+    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>{html.escape(title)}
+</title><style>body{{font-family:sans-serif;max-width:70em;margin:2em auto}}
+table{{border-collapse:collapse}}td,th{{border:1px solid #999;padding:2px 6px}}
+img{{max-width:100%}}</style></head><body><h1>{html.escape(title)}</h1>
+{section(c, png)}</body></html>"""
+    (out / "index.html").write_text(page)
+    return out / "index.html"
