@@ -14,7 +14,7 @@ import pandas as pd
 
 from granbench.errors import InputError
 from granbench.params import validate, with_overrides
-from granbench.scenes import bed, point_load, slider, tilt
+from granbench.scenes import bed, drag, point_load, slider, tilt
 from granbench.verify import cases, physics
 
 Built = tuple[dict[str, Any], dict[str, pd.DataFrame]]
@@ -52,6 +52,13 @@ def _slider(p: slider.SliderParams) -> Built:
                                                         "slider": slider.slider_spheres(p)}
 
 
+def _drag(p: drag.DragParams) -> Built:
+    grains = bed.initial_grains(p)
+    surface = p.depth_d * p.diameter_m
+    return drag.drag_context(p, grains, surface), {"grains": grains,
+                                                    "slider": slider.slider_spheres(p)}
+
+
 def _point_load(p: point_load.PointLoadParams) -> Built:
     # rendering alone shows the pouring deck; run-scene settles, then loads
     grains = point_load.initial_disks(p)
@@ -76,6 +83,8 @@ CATALOG: dict[str, Entry] = {e.name: e for e in (
     Entry("tilt", "scene", tilt.TiltParams, _tilt, "tilt a prepared bed to its avalanche"),
     Entry("slider", "scene", slider.SliderParams, _slider,
           "deposit a slider on a bed tilted at theta_a - Delta-theta"),
+    Entry("drag", "scene", drag.DragParams, _drag,
+          "drag a slider at imposed velocity on a horizontal bed: mu(P*)"),
     Entry("point-load", "scene", point_load.PointLoadParams, _point_load,
           "2D: an increasing vertical force on 6 surface disks of a tilted layer",
           deck="point_bed"),

@@ -11,8 +11,8 @@ law, and even on one same bed they are chaotic (on the reference's 3 d bed the r
 LIGGGHTS plates at 55 deg agreed to 0.1 mm for 0.14 s, then parted after a bump, one stuck,
 one slid). Whether the plate slides or stops is what the physics fixes when the case is far
 from its threshold: the heavy plate (P* = 5) at 10 deg stops on the free bed; on glued grains
-the plate with the default contact friction (0.20, the paper's glued-bead friction 0.40)
-stops at 8 deg and slides at 30 deg, and the frictionless one slides at 30 deg. Those outcome
+the plate with the default contact friction (0.30, the paper's glued-bead friction 0.40)
+stops at 8 deg and slides at 35 deg, and the frictionless one slides at 30 deg. Those outcome
 classes are asserted here; distances and times are printed (pytest -s) for the record.
 
 Marked liggghts and yade; skipped unless both are installed. One cache for the module: each
@@ -50,9 +50,10 @@ SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa
 CASES: dict[str, tuple[dict[str, float], bool, str]] = {
     "heavy-10deg": (dict(theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0), False,
                     "stopped"),
-    "glued-8deg": (dict(theta_a_deg=8.0, delta_theta_deg=0.0, sigma_star=16.0), True,
-                   "stopped"),
-    "glued-30deg": (dict(theta_a_deg=30.0, delta_theta_deg=0.0, sigma_star=16.0), True, "slid"),
+    "glued-8deg": (dict(theta_a_deg=8.0, delta_theta_deg=0.0, sigma_star=16.0,
+                        max_time_s=1.0), True, "stopped"),
+    "glued-35deg": (dict(theta_a_deg=35.0, delta_theta_deg=0.0, sigma_star=16.0,
+                         max_time_s=1.0), True, "slid"),
     "glued-30deg-mu0": (dict(theta_a_deg=30.0, delta_theta_deg=0.0, slider_friction=0.0),
                         True, "slid"),
 }

@@ -11,9 +11,10 @@ Keyword mapping (one physical meaning -> LIGGGHTS; see granbench.material):
             hooke the Young's moduli written are the ones giving exactly hooke_kn / hooke_kn_wall.
   frozen -> a `fix freeze` group that is not integrated (LIGGGHTS then takes the other grain's
             mass as m* in contacts with it, as for a wall)
-Grain tables (gas, column, bed, tilt, slider) become a `read_data` file, written at render time
-because its header holds the simulation box, which only the context knows. The slider's plate
-table becomes `create_atoms` lines (lig_plate): the plate appears only after the bed relaxed.
+Grain tables (gas, column, bed, tilt, slider, drag) become a `read_data` file, written at render
+time because its header holds the simulation box, which only the context knows. The slider's
+plate table (slider, drag) becomes `create_atoms` lines (lig_plate): the plate appears only
+after the bed relaxed.
 """
 
 from __future__ import annotations
@@ -98,11 +99,11 @@ def derived(ctx: dict[str, Any]) -> dict[str, Any]:
 
 def _materials(ctx: dict[str, Any], e1: float, e2: float) -> dict[str, Any]:
     """Per-type lists for the property/global lines: 1 grains, 2 wall material and, in the
-    slider case, 3 the plate (the grains' E and nu; `slider_friction` with the grains, the
-    grains' rolling friction). Pair matrices are row-major, n x n."""
+    slider and drag cases, 3 the plate (the grains' E and nu; `slider_friction` with the grains,
+    the grains' rolling friction). Pair matrices are row-major, n x n."""
     mu, mu_r = ctx["friction"], ctx["rolling_friction"]
     young, poisson = [e1, e2], [ctx["poisson"], ctx["wall_poisson"]]
-    if ctx.get("case") == "slider":
+    if ctx.get("case") in ("slider", "drag"):
         young.append(e1)
         poisson.append(ctx["poisson"])
     n = len(young)
@@ -119,7 +120,7 @@ def _domain(ctx: dict[str, Any]) -> dict[str, Any]:
     """Simulation box, neighbour method and skin for the case."""
     lo, hi = list(map(float, ctx["box_lo"])), list(map(float, ctx["box_hi"]))
     case = ctx.get("case")
-    if case in ("bed", "tilt", "slider"):
+    if case in ("bed", "tilt", "slider", "drag"):
         d = 2.0 * float(ctx["radius"])
         walls = ctx["lateral"] == "walls"
         dom_lo = [lo[0] - d, lo[1] - d] if walls else [0.0, 0.0]

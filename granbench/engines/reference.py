@@ -82,7 +82,7 @@ class Reference(Engine):
 
     def parse(self, rundir: Path) -> dict[str, pd.DataFrame]:
         """particles (verification cases), grains + series (bed, point_bed), series (tilt,
-        slider, point_load): which
+        slider, drag, point_load): which
         tables a run wrote follows from the case named in its deck."""
         rundir = Path(rundir)
         case = json.loads((rundir / self.descriptor.deck_name).read_text()).get("case")
@@ -93,6 +93,8 @@ class Reference(Engine):
             return {"series": output.read_named(rundir, "series", output.TILT_SERIES)}
         if case == "slider":
             return {"series": output.read_named(rundir, "series", output.SLIDER_SERIES)}
+        if case == "drag":
+            return {"series": output.read_named(rundir, "series", output.DRAG_SERIES)}
         if case == "point_load":
             return {"series": output.read_named(rundir, "series",
                                                 output.POINT_LOAD_SERIES)}

@@ -1,8 +1,8 @@
 """`python -m granbench.reference deck.json`: run one deck in the current directory.
 
 Writes the case's tables next to the deck (particles.csv for the verification cases;
-grains.csv + series.csv for `bed` and `point_bed`, series.csv for `tilt`, `slider`
-and `point_load`) and prints exactly one
+grains.csv + series.csv for `bed` and `point_bed`, series.csv for `tilt`, `slider`,
+`drag` and `point_load`) and prints exactly one
 final line `GRANBENCH_STATUS ok` or `GRANBENCH_STATUS unstable <reason>`. Exit status: 0 ok,
 3 unstable, 2 input error (the message on stderr starts with "reference input error:").
 """
@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from granbench.errors import InputError
-from granbench.reference import cases, output, point_load, scenes
+from granbench.reference import cases, drag, output, point_load, scenes
 
 
 def main(argv: list[str]) -> int:
@@ -26,8 +26,9 @@ def main(argv: list[str]) -> int:
     t0 = time.perf_counter()
     try:
         ctx = json.loads(deck.read_text())
-        if ctx.get("case") in scenes.SCENES + point_load.CASES:
-            run = point_load.run if ctx["case"] in point_load.CASES else scenes.run
+        if ctx.get("case") in scenes.SCENES + point_load.CASES + ("drag",):
+            run = (point_load.run if ctx["case"] in point_load.CASES
+                   else drag.run_drag if ctx["case"] == "drag" else scenes.run)
             outcome, tables = run(ctx, deck.parent)
             for name, table in tables.items():
                 output.write_named(table, deck.parent, name)

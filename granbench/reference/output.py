@@ -67,6 +67,7 @@ SCENE_TABLES = {"grains": ("id", "x", "y", "z", "vx", "vy", "vz", "radius"),
                 "series": ("time", "ke")}
 TILT_SERIES = ("time", "theta_deg", "ke", "surface_disp")
 SLIDER_SERIES = ("time", "x", "y", "z", "vx", "vy", "vz")
+DRAG_SERIES = SLIDER_SERIES + ("fx_drive", "fz_contact")
 POINT_LOAD_SERIES = ("time", "load", "slope_deg", "ke")
 
 

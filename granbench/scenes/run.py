@@ -2,7 +2,7 @@
 
 A prepared bed is keyed by the engine, its version and every bed parameter (seed included):
 `bed_key`. It is stored as beds/<key>.csv under the cache directory (GRANBENCH_CACHE, else
-~/.cache/granbench) and reused by every tilt/slider run that starts from it.
+~/.cache/granbench) and reused by every tilt/slider/drag run that starts from it.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from granbench.engines.base import Engine
 from granbench.pipeline import run_case
 from granbench.runner import RunResult, RunStatus
 from granbench.scenes import bed as bed_scene
+from granbench.scenes import drag as drag_scene
 from granbench.scenes import slider as slider_scene
 from granbench.scenes import tilt as tilt_scene
 
@@ -101,6 +102,8 @@ def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float
     surface = prepared.summary["surface_height_m"]
     if scene == "slider":
         return _run_slider(engine, p, bed, surface, prepared, outdir, timeout_s)
+    if scene == "drag":
+        return _run_drag(engine, p, bed, surface, prepared, outdir, timeout_s)
     grains = tilt_scene.mark_surface(bed, surface, p.diameter_m)
     ctx = tilt_scene.tilt_context(p, grains)
     run, tables = run_case(engine, "tilt", ctx, outdir / "tilt", timeout_s,
@@ -128,6 +131,20 @@ def _run_slider(engine: Engine, p: slider_scene.SliderParams, bed: pd.DataFrame,
     summary = slider_scene.slider_outcome(tables["series"], p, surface)
     summary["bed_reused"] = prepared.summary["reused"]
     return SceneResult("slider", run, summary, {"series": tables["series"]})
+
+
+def _run_drag(engine: Engine, p: drag_scene.DragParams, bed: pd.DataFrame, surface: float,
+              prepared: SceneResult, outdir: Path, timeout_s: float) -> SceneResult:
+    ctx = drag_scene.drag_context(p, bed, surface)
+    inputs = {"grains": bed, "slider": slider_scene.slider_spheres(p)}
+    run, tables = run_case(engine, "drag", ctx, outdir / "drag", timeout_s,
+                           params=dataclasses.asdict(p), inputs=inputs)
+    if not run.ok:
+        return SceneResult("drag", run)
+    series = drag_scene.drag_series(tables)
+    summary = drag_scene.drag_outcome(series, p, surface)
+    summary["bed_reused"] = prepared.summary["reused"]
+    return SceneResult("drag", run, summary, {"series": series})
 
 
 def write_result(result: SceneResult, outdir: Path) -> Path:

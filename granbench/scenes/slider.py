@@ -7,9 +7,10 @@ sole one layer of overlapping spheres of diameter d spaced `sole_pitch_d` d (the
 M = P* rho d Sigma.
 
 Friction. The paper measured 0.40 as the slider's friction on glued beads: a macroscopic number,
-bed roughness included. `slider_friction` is the plate-grain contact friction; the default 0.20
+bed roughness included. `slider_friction` is the plate-grain contact friction; the default 0.30
 reproduces the paper's 0.40 on glued grains (default sizes, LIGGGHTS, packings 0 and 1: the plate
-stopped at 19 deg and slid at 23 deg, tan = 0.34-0.42; with 0.25 it stopped up to 23-27 deg).
+stopped at 19 deg and slid at 23 deg, or crept 8.9 d and stopped there; tan = 0.34-0.42). With
+0.20 it slid at 19 deg on both packings.
 A sole of touching d/2 spheres was tried first: the grain tops nest between its spheres and the
 plate stopped on glued grains up to 45 deg.
 
@@ -45,7 +46,7 @@ class SliderParams(BedParams):
                                    hi=89.0)
     p_star: float = param(0.6, "P* = M g / (Sigma rho g d)", lo=1e-3, lo_open=True, hi=1e3)
     sigma_star: float = param(30.0, "Sigma* = Sigma / d^2", lo=4.0, hi=1e5)
-    slider_friction: float = param(0.20, "plate-grain contact friction (0.20 gives the "
+    slider_friction: float = param(0.30, "plate-grain contact friction (0.30 gives the "
                                    "paper's glued-bead friction 0.40)", lo=0.0, hi=10.0)
     sole_pitch_d: float = param(0.25, "spacing of the sole's spheres (diameter d), in d", lo=0.1,
                                 hi=1.0)
