@@ -59,17 +59,29 @@ def build_parser() -> argparse.ArgumentParser:
 
     st = sub.add_parser("run", help="run a study file (grid x packings), resumable")
     st.add_argument("study", type=Path, help="a study TOML file, e.g. studies/quick.toml")
-    st.add_argument("--engine", help="override the study's engine")
-    st.add_argument("--workers", type=int, help="parallel runs (default: number of cores)")
+    st.add_argument("--engine", help="override the study's engine; with `engines = [...]`, "
+                    "run only this one of them")
+    st.add_argument("--workers", type=int, help="parallel runs (default: number of cores; "
+                    "with --scheduler: as many as the cluster takes)")
+    st.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed "
+                    "cluster: tcp://HOST:PORT or a scheduler JSON file (docs/dask.md)")
     st.add_argument("--out", help="study directory (default: the study's `out`)")
     st.add_argument("--retry-failed", action="store_true", help="run failed runs again")
     st.add_argument("--dry-run", action="store_true", help="validate and list, run nothing")
     st.add_argument("--timeout", type=float, default=3600.0, help="wall-clock limit per run [s]")
 
-    ss = sub.add_parser("status", help="done / failed counts of a study directory")
+    ss = sub.add_parser("status", help="done / failed / pending counts of a study directory")
     ss.add_argument("dir", type=Path)
     rp = sub.add_parser("report", help="figures and an HTML page from a study directory")
     rp.add_argument("dir", type=Path)
+
+    cp = sub.add_parser("compare", help="per engine: the same grid points' outcomes with "
+                        "intervals, agreement flags, wall time (DIR/compare/index.html)")
+    cp.add_argument("dir", type=Path)
+
+    bn = sub.add_parser("bench", help="benchmarks: stability | overhead (see granbench bench "
+                        "-h)", add_help=False)
+    bn.add_argument("args", nargs=argparse.REMAINDER)
 
     ex = sub.add_parser("export", help="a study's runs as one tidy CSV table")
     ex.add_argument("dir", type=Path)
@@ -188,15 +200,19 @@ def cmd_run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", f"expected an integer >= 1, got {args.workers}")
     n = len(study.points())
+    engines = study.run_engines
     if args.dry_run:
-        print(f"{study.name}: {study.scene} on {study.engine}, {n} grid points x "
-              f"{study.repeats} packings = {n * study.repeats} runs"
-              + (f" + {study.repeats} tilt runs" if study.theta_a == "tilt" else "")
+        k = len(engines)
+        print(f"{study.name}: {study.scene} on {', '.join(engines)}, {n} grid points x "
+              f"{study.repeats} packings" + (f" x {k} engines" if k > 1 else "")
+              + f" = {n * study.repeats * k} runs"
+              + (f" + {study.repeats * k} tilt runs" if study.theta_a == "tilt" else "")
               + f" -> {study.out}")
         for point in study.points():
             print("  " + ", ".join(f"{k}={v}" for k, v in point.items()))
         return 0
-    counts = execute.run_study(study, args.workers, args.retry_failed, args.timeout)
+    counts = execute.run_study(study, args.workers, args.retry_failed, args.timeout,
+                               scheduler=args.scheduler)
     print(f"{counts.get('ok', 0)} ok, {counts.get('failed', 0)} failed -> {study.out}")
     return 0
 
@@ -207,8 +223,12 @@ def _study_dir(path: Path) -> Path:
     return path
 
 
+def study_engines(spec: dict) -> list[str]:
+    """The engines a study.json names (single-engine directories have only `engine`)."""
+    return list(spec.get("engines") or [spec["engine"]])
+
+
 def cmd_status(args) -> int:
-    from granbench.study.execute import status_counts
     from granbench.study.store import Store
 
     store = Store(_study_dir(args.dir))
@@ -216,10 +236,30 @@ def cmd_status(args) -> int:
     n_points = 1
     for values in spec["grid"].values():
         n_points *= len(values)
-    expected = spec["repeats"] * (n_points + (spec["theta_a"] == "tilt"))
-    c = status_counts(store)
-    done = c.get("ok", 0) + c.get("failed", 0)
-    print(f"done {c.get('ok', 0)}  failed {c.get('failed', 0)}  pending {max(0, expected - done)}")
+    per_engine = spec["repeats"] * (n_points + (spec["theta_a"] == "tilt"))
+    engines = study_engines(spec)
+    counts = {e: {"ok": 0, "failed": 0} for e in engines}
+    entries, stale = store.entries()
+    if stale:  # e.g. a directory from before the index, or after a kill -9: repair if idle
+        try:
+            with store.lock():
+                store.reconcile_index()
+        except InputError:  # a run holds the directory; it reconciles when it ends
+            pass
+    for entry in entries.values():
+        c = counts.setdefault(entry.engine, {"ok": 0, "failed": 0})
+        c["ok" if entry.status == "ok" else "failed"] += 1
+
+    def line(c: dict[str, int], expected: int) -> str:
+        left = max(0, expected - c["ok"] - c["failed"])
+        return f"done {c['ok']}  failed {c['failed']}  pending {left}"
+
+    total = {k: sum(c[k] for c in counts.values()) for k in ("ok", "failed")}
+    print(line(total, per_engine * len(engines)))
+    if len(counts) > 1:
+        width = max(len(e) for e in counts)
+        for e, c in counts.items():
+            print(f"  {e:{width}s}  {line(c, per_engine if e in engines else 0)}")
     return 0
 
 
@@ -245,12 +285,29 @@ def cmd_export(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from granbench.study.compare import write_compare
+
+    print(write_compare(_study_dir(args.dir)))
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from granbench.bench.__main__ import main as bench_main
+
+    return bench_main(args.args)
+
+
 COMMANDS = {"doctor": cmd_doctor, "render": cmd_render, "params": cmd_params,
             "verify": cmd_verify, "run-scene": cmd_run_scene, "run": cmd_run,
-            "status": cmd_status, "report": cmd_report, "export": cmd_export}
+            "status": cmd_status, "report": cmd_report, "compare": cmd_compare,
+            "export": cmd_export, "bench": cmd_bench}
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["bench"]:  # its own parser, options included (`granbench bench -h`)
+        return cmd_bench(argparse.Namespace(args=argv[1:]))
     args = build_parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)

@@ -225,3 +225,21 @@ def test_scalar_contact_law_matches_vectorised(model):
                        - 0.3 * res.fn[k]) < 1e-9 * res.fn[k]
     assert 0 < slipped < m  # both branches exercised
     assert (res.fn >= 0).all() and (res.fn == 0).any()  # some contacts would pull: clamped
+
+
+def test_a_grain_flung_far_between_checks_is_a_blow_up_not_a_huge_grid():
+    """A blown-up step can throw one grain kilometres away before the next stability check:
+    the cell grid would then need gigabytes. The build refuses (the run is then reported
+    unstable by `python -m granbench.reference`), and so do non-finite positions."""
+    from granbench.reference.neighbours import BlownUp
+
+    nl = NeighbourList(3, [0] * 3, [0.01] * 3, np.array([False] * 3), skin=1e-4)
+    x = np.random.default_rng(1).uniform(0, 0.01, (3, 50))
+    r = np.full(50, 5e-4)
+    nl.build(x, r)  # a packed box: fine
+    x[:, 7] = 5e3
+    with pytest.raises(BlownUp, match="neighbour cells"):
+        nl.build(x, r)
+    x[:, 7] = np.nan
+    with pytest.raises(BlownUp, match="non-finite"):
+        nl.build(x, r)

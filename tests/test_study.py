@@ -2,6 +2,7 @@
 
 import json
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -13,7 +14,7 @@ import pandas as pd
 import pytest
 
 from granbench.errors import InputError
-from granbench.study import spec
+from granbench.study import execute, spec
 from granbench.study.analysis import wilson
 from granbench.study.store import Store
 
@@ -142,3 +143,182 @@ def test_resume_after_kill_and_lock(tmp_path):
 def test_shipped_studies_are_valid(path):
     study = spec.load(path, engine="reference")
     assert study.points() and study.repeats >= 1
+
+
+MULTI = TINY.replace('engine = "liggghts"', 'engines = ["liggghts", "yade"]')
+
+
+@pytest.mark.parametrize("change, words", [
+    (('engines = ["liggghts", "yade"]', 'engines = ["liggghts", "yade"]\nengine = "yade"'),
+     "s.toml: study.engines: give either engine"),
+    (('engines = ["liggghts", "yade"]', "engines = []"),
+     "s.toml: study.engines: expected a non-empty list of engine names"),
+    (('engines = ["liggghts", "yade"]', 'engines = "yade"'),
+     "s.toml: study.engines: expected a non-empty list of engine names"),
+    (('engines = ["liggghts", "yade"]', 'engines = ["liggghts", "abaqus"]'),
+     "s.toml: study.engines: 'abaqus' is not allowed; one of liggghts, yade, reference"),
+    (('engines = ["liggghts", "yade"]', 'engines = ["yade", "liggghts", "yade"]'),
+     "s.toml: study.engines: 'yade' is listed twice"),
+])
+def test_bad_engine_lists(tmp_path, change, words):
+    path = write(tmp_path, MULTI.replace(*change))
+    with pytest.raises(InputError) as info:
+        spec.load(path)
+    assert str(info.value).startswith(words) and "\n" not in str(info.value)
+
+
+def test_engine_list_and_engine_option(tmp_path):
+    path = write(tmp_path, MULTI)
+    study = spec.load(path)
+    assert study.engines == ("liggghts", "yade") and study.run_engines == ("liggghts", "yade")
+    only = spec.load(path, engine="yade")
+    assert only.run_engines == ("yade",)
+    assert only.as_json()["engines"] == ["liggghts", "yade"]  # study.json keeps them all
+    with pytest.raises(InputError) as info:
+        spec.load(path, engine="reference")
+    assert str(info.value) == ("s.toml: --engine: 'reference' is not one of the study's "
+                               "engines: liggghts, yade")
+    single = spec.load(write(tmp_path, TINY), engine="reference")  # a single engine: replaced
+    assert single.engines == ("reference",) and single.as_json()["engine"] == "reference"
+    # the avalanche angle is measured per engine and packing, each on its own run
+    tilt = spec.load(write(tmp_path, MULTI.replace("theta_a = 28.0", 'theta_a = "tilt"')))
+    ids = {execute.tilt_task(tilt, e, s, "v1").id for e in tilt.engines for s in range(2)}
+    assert len(ids) == 4
+
+
+def test_bad_engine_list_through_the_cli_runs_nothing(tmp_path):
+    path = write(tmp_path, MULTI.replace('"yade"]', '"yade", "yade"]'))
+    p = subprocess.run([sys.executable, "-m", "granbench", "run", str(path), "--out",
+                        str(tmp_path / "out")], capture_output=True, text=True,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert p.returncode == 2
+    assert p.stderr == "granbench: error: s.toml: study.engines: 'yade' is listed twice\n"
+    assert not (tmp_path / "out").exists()
+    p = run_cli(["run", str(write(tmp_path, MULTI.replace("theta_a = 28.0",
+                                                          'theta_a = "tilt"'))),
+                 "--dry-run"], tmp_path)
+    first = p.communicate(timeout=60)[0].splitlines()[0]
+    assert first.startswith("tiny: slider on liggghts, yade, 2 grid points x 2 packings x "
+                            "2 engines = 8 runs + 4 tilt runs")
+
+
+@pytest.mark.liggghts
+@pytest.mark.yade
+def test_multi_engine_study_and_engine_restriction(tmp_path):
+    # a small bed so that YADE takes seconds; one packing, one grid point per engine
+    study = write(tmp_path, MULTI.replace("repeats = 2", "repeats = 1")
+                  .replace("length_d = 12.0", "length_d = 8.0")
+                  .replace("width_d = 8.0", "width_d = 6.0")
+                  .replace("depth_d = 3.0", "depth_d = 2.0")
+                  .replace("max_time_s = 0.3", "max_time_s = 0.15\nrelax_s = 0.02")
+                  .replace("p_star = [0.2, 5.0]", "p_star = [5.0]"))
+    out = tmp_path / "out"
+    p = run_cli(["run", str(study), "--out", str(out), "--engine", "liggghts"], tmp_path)
+    assert p.communicate(timeout=300)[0].splitlines()[-1] == f"1 ok, 0 failed -> {out}"
+    status = run_cli(["status", str(out)], tmp_path).communicate(timeout=60)[0]
+    assert status.splitlines() == ["done 1  failed 0  pending 1",
+                                   "  liggghts  done 1  failed 0  pending 0",
+                                   "  yade      done 0  failed 0  pending 1"]
+    first = {r.name: r.stat().st_mtime_ns for r in (out / "records").glob("*.json")}
+    p = run_cli(["run", str(study), "--out", str(out)], tmp_path)
+    stdout, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    records = Store(out).records()
+    assert sorted(r["engine"] for r in records) == ["liggghts", "yade"]
+    assert all(r["status"] == "ok" and r["point"] == {"delta_theta_deg": 3.0, "p_star": 5.0}
+               for r in records)
+    # the liggghts run was not redone; the two engines agree on the physics of the setup
+    assert all((out / "records" / n).stat().st_mtime_ns == t for n, t in first.items())
+    assert {r["summary"]["theta_deg"] for r in records} == {25.0}
+    assert json.loads((out / "study.json").read_text())["engines"] == ["liggghts", "yade"]
+    status = run_cli(["status", str(out)], tmp_path).communicate(timeout=60)[0]
+    assert status.splitlines()[0] == "done 2  failed 0  pending 0"
+    export = run_cli(["export", str(out), "--csv", str(tmp_path / "runs.csv")], tmp_path)
+    assert export.communicate(timeout=60)[0].startswith("2 runs")
+    assert sorted(pd.read_csv(tmp_path / "runs.csv").engine) == ["liggghts", "yade"]
+    with h5py.File(out / "study.h5") as h5:
+        assert sorted(v.decode() for v in h5["slider"]["engine"][:]) == ["liggghts", "yade"]
+
+
+def _synthetic_study(root: Path, n: int) -> dict[str, dict]:
+    """A 3-engine study directory with n records put through the store."""
+    rng = random.Random(7)
+    root.mkdir()
+    (root / "study.json").write_text(json.dumps({
+        "name": "synthetic", "scene": "slider", "engines": ["liggghts", "yade", "reference"],
+        "repeats": 100, "theta_a": "tilt", "grid": {"p_star": list(range(12))}}))
+    store = Store(root)
+    truth = {}
+    for i in range(n):
+        r = {"id": f"{i:016x}", "kind": rng.choice(["slider"] * 12 + ["tilt"]),
+             "engine": rng.choice(["liggghts", "yade", "reference"]),
+             "status": rng.choice(["ok"] * 8 + ["unstable", "timeout"]), "params": {"seed": 0},
+             "point": {}, "summary": {}, "engine_version": "v", "wall_s": 1.0}
+        store.put(r)
+        truth[r["id"]] = r
+    return truth
+
+
+def _crash_put(root: Path, record: dict) -> None:
+    """What a kill -9 between the record's rename and its index line leaves."""
+    tmp = root / "records" / f"{record['id']}.tmp1"
+    tmp.write_text(json.dumps(record))
+    os.replace(tmp, root / "records" / f"{record['id']}.json")
+
+
+def _expected_status(truth: dict[str, dict]) -> list[str]:
+    per_engine = 100 * (12 + 1)
+    lines, total = [], {"ok": 0, "failed": 0}
+    for e in ("liggghts", "yade", "reference"):
+        ok = sum(r["engine"] == e and r["status"] == "ok" for r in truth.values())
+        failed = sum(r["engine"] == e and r["status"] != "ok" for r in truth.values())
+        total["ok"] += ok
+        total["failed"] += failed
+        lines.append(f"  {e:9s}  done {ok}  failed {failed}  pending {per_engine - ok - failed}")
+    head = f"done {total['ok']}  failed {total['failed']}  " \
+           f"pending {3 * per_engine - total['ok'] - total['failed']}"
+    return [head, *lines]
+
+
+def test_status_counts_thousands_of_records_after_crashes(tmp_path):
+    root = tmp_path / "study"
+    truth = _synthetic_study(root, 3000)
+    # crashes: new records whose index line was never written, retried runs whose new
+    # status never reached the index, index lines whose record is gone, a torn last line
+    for i in range(3000, 3020):
+        r = {**truth["0" * 16], "id": f"{i:016x}", "status": "ok"}
+        _crash_put(root, r)
+        truth[r["id"]] = r
+    for rid in list(truth)[:20]:
+        truth[rid] = {**truth[rid], "status": "ok" if truth[rid]["status"] != "ok" else "timeout"}
+        _crash_put(root, truth[rid])
+    for rid in list(truth)[20:30]:
+        (root / "records" / f"{rid}.json").unlink()
+        del truth[rid]
+    with open(root / "index.tsv", "a") as fh:
+        fh.write("ffffffffffffffff\tslider\tyade\tok\t12")
+    store = Store(root)
+    with store.lock():  # as while a run holds the directory: counted right, not repaired
+        p = run_cli(["status", str(root)], tmp_path)
+        stdout, err = p.communicate(timeout=60)
+        assert p.returncode == 0, err
+        assert stdout.splitlines() == _expected_status(truth)
+        assert store.entries()[1]
+    t0 = time.perf_counter()
+    p = run_cli(["status", str(root)], tmp_path)
+    stdout, err = p.communicate(timeout=60)
+    t_cli = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    store.counts()
+    print(f"status of {len(truth)} records: {t_cli:.2f} s for the command (interpreter "
+          f"start included), {time.perf_counter() - t0:.3f} s for the counting")
+    assert p.returncode == 0, err
+    assert stdout.splitlines() == _expected_status(truth)
+    # status repaired the index (nobody held the directory): one line per record, and
+    # counts that no longer need any record read
+    assert not store.entries()[1] and not store.reconcile_index()
+    assert sum(store.counts().values()) == len(truth)
+    with open(root / "index.tsv") as fh:
+        assert len(fh.readlines()) == len(truth)
+    again = run_cli(["status", str(root)], tmp_path).communicate(timeout=60)[0]
+    assert again.splitlines() == _expected_status(truth)

@@ -13,6 +13,7 @@ run and parses what the deck wrote into pandas tables with SI columns.
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import tomllib
@@ -91,7 +92,7 @@ class Engine(ABC):
         path = self.locate()
         if path is None:
             return None
-        return Found(path, self.version_of(path))
+        return Found(path, _cached_version(self, path))
 
     def missing_message(self) -> str:
         d = self.descriptor
@@ -165,3 +166,19 @@ def write_table(path: Path, table: pd.DataFrame) -> None:
         fh.write("# " + " ".join(cols) + "\n")
         for row in data:
             fh.write(" ".join(repr(float(v)) for v in row) + "\n")
+
+
+_VERSIONS: dict[tuple[str, str, float, int], str] = {}
+
+
+def _cached_version(engine: Engine, path: str) -> str:
+    """version_of(path), asked once per binary: keyed by its path, modification time and size
+    (an upgrade changes them). `liggghts -h` alone costs ~0.5 s, paid on every run otherwise."""
+    try:
+        st = os.stat(path)
+        key = (engine.name, path, st.st_mtime, st.st_size)
+    except OSError:
+        return engine.version_of(path)
+    if key not in _VERSIONS:
+        _VERSIONS[key] = engine.version_of(path)
+    return _VERSIONS[key]

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from granbench.errors import InputError
 from granbench.reference import cases, drag, output, point_load, scenes
+from granbench.reference.neighbours import BlownUp
 
 
 def main(argv: list[str]) -> int:
@@ -46,6 +47,9 @@ def main(argv: list[str]) -> int:
     except (OSError, json.JSONDecodeError) as exc:
         print(f"reference input error: deck: {exc}", file=sys.stderr)
         return 2
+    except BlownUp as exc:  # between two checks: the same verdict a check would have given
+        print(f"GRANBENCH_STATUS unstable {exc}", flush=True)
+        return 3
     print(f"reference: {summary}, {time.perf_counter() - t0:.3f} s")
     if outcome.status == "ok":
         print("GRANBENCH_STATUS ok", flush=True)

@@ -13,6 +13,11 @@ import itertools
 import numpy as np
 
 
+class BlownUp(RuntimeError):
+    """The particles spread so far (or became non-finite) that no cell grid can hold them:
+    the integration has blown up between two stability checks."""
+
+
 def half_stencil(dim: int) -> list[tuple[int, ...]]:
     """Cell offsets whose first non-zero component is positive, plus the zero offset:
     each unordered pair of neighbouring cells is visited once."""
@@ -67,7 +72,14 @@ class NeighbourList:
         cut = 2.0 * float(radius.max(initial=0.0)) + self.skin
         lo = np.where(self.periodic, self.lo, x.min(axis=1, initial=np.inf) if n else 0.0)
         hi = np.where(self.periodic, self.hi, x.max(axis=1, initial=-np.inf) if n else 1.0)
+        if not (np.isfinite(x).all() and np.isfinite(cut)):
+            raise BlownUp("non-finite particle positions")
         span = np.maximum(hi - lo, cut)
+        # a grid far beyond one cell per particle means a particle flew off between checks
+        # (a blow-up), not a sparse system: refuse it rather than allocate gigabytes
+        if float(np.prod(span / cut)) > max(1e7, 1e3 * n):
+            raise BlownUp(f"particles spread over {np.array2string(span, precision=3)} m, "
+                          f"{float(np.prod(span / cut)):.3g} neighbour cells")
         ncell = np.maximum((span / cut).astype(np.int64), 1)
         size = span / ncell
         c = np.floor((x - lo[:, None]) / size[:, None]).astype(np.int64)

@@ -11,6 +11,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -82,7 +83,8 @@ def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s:
         tables = {**tables, "relax_series": relaxed["series"]}
     info = bed_scene.measure_bed(p, bed)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
+    # a name of its own: two workers preparing the same bed must not share a temporary file
+    tmp = path.with_suffix(f".tmp{os.getpid()}-{threading.get_ident()}")
     bed.to_csv(tmp, index=False)
     tmp.replace(path)  # atomic: a half-written bed never looks prepared
     return SceneResult("bed", run, {**info, "reused": False}, {"bed": bed, **tables})

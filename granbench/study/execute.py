@@ -1,6 +1,8 @@
-"""Running a study: avalanche angle per packing, then every grid point on every packing.
+"""Running a study: avalanche angle per engine and packing, then every grid point on every
+packing of every engine.
 
-Runs are independent engine processes, so a thread pool is enough to keep the cores busy.
+Runs are independent engine processes handed to a pool (granbench.study.pools: local threads
+or a Dask cluster). Workers only run and return records; this process alone writes the store.
 Finished runs (ok or failed) are never run again unless `retry_failed`; a failed run is recorded
 with its class and log tail and the rest of the study goes on.
 """
@@ -8,13 +10,14 @@ with its class and log tail and the rest of the study goes on.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
+import socket
 import sys
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +29,7 @@ from granbench.params import with_overrides
 from granbench.scenes.bed import BedParams
 from granbench.scenes.run import run_scene
 from granbench.scenes.tilt import TiltParams
+from granbench.study.pools import Pool, engine_versions, make_pool
 from granbench.study.spec import Study
 from granbench.study.store import Store, run_id
 
@@ -33,6 +37,8 @@ from granbench.study.store import Store, run_id
 @dataclass
 class Task:
     kind: str  # "tilt" or the study's scene
+    engine: str
+    version: str  # the engine version the run id was made with
     seed: int
     point: dict[str, Any]
     params: Any  # validated scene parameters
@@ -43,52 +49,66 @@ def _bed_fields(p: Any) -> dict[str, Any]:
     return {f.name: getattr(p, f.name) for f in dataclasses.fields(BedParams)}
 
 
-def tilt_task(study: Study, seed: int, version: str) -> Task:
-    """The tilt run that measures the avalanche angle of packing `seed`, on exactly the bed the
-    study's runs of that seed use."""
+def tilt_task(study: Study, engine: str, seed: int, version: str) -> Task:
+    """The tilt run that measures the avalanche angle of packing `seed` on `engine`, on
+    exactly the bed the study's runs of that engine and seed use."""
     probe = catalog.params_for(study.scene, {**study.fixed, **study.points()[0],
                                              "seed": seed})
     p = with_overrides(TiltParams(**_bed_fields(probe)), study.tilt)
-    return Task("tilt", seed, {}, p, run_id("tilt", study.engine, version,
-                                            dataclasses.asdict(p)))
+    return Task("tilt", engine, version, seed, {}, p,
+                run_id("tilt", engine, version, dataclasses.asdict(p)))
 
 
-def scene_tasks(study: Study, seed: int, theta_a: float, version: str
+def scene_tasks(study: Study, engine: str, seed: int, theta_a: float | None, version: str
                 ) -> tuple[list[Task], list[dict[str, Any]]]:
     """The runs of one packing, and records for grid points its theta_a makes invalid (e.g.
     Delta-theta above the measured avalanche angle): those fail without running."""
     out, refused = [], []
     for point in study.points():
-        raw = {**study.fixed, **point, "seed": seed, "theta_a_deg": theta_a}
+        raw = {**study.fixed, **point, "seed": seed}
+        if theta_a is not None:  # drag has none
+            raw["theta_a_deg"] = theta_a
         try:
             p = catalog.params_for(study.scene, raw)
         except InputError as exc:
-            rid = run_id(study.scene, study.engine, version, raw)
-            refused.append({"id": rid, "kind": study.scene, "engine": study.engine,
+            rid = run_id(study.scene, engine, version, raw)
+            refused.append({"id": rid, "kind": study.scene, "engine": engine,
                             "point": point, "params": raw, "status": "deck_error",
                             "message": str(exc), "engine_version": version, "summary": {},
-                            "log_tail": "", "wall_s": 0.0})
+                            "log_tail": "", "wall_s": 0.0, "host": socket.gethostname()})
             continue
-        out.append(Task(study.scene, seed, point, p,
-                        run_id(study.scene, study.engine, version, dataclasses.asdict(p))))
+        out.append(Task(study.scene, engine, version, seed, point, p,
+                        run_id(study.scene, engine, version, dataclasses.asdict(p))))
     return out, refused
 
 
-def _execute(task: Task, study: Study, store: Store, timeout_s: float) -> dict[str, Any]:
-    engine = get_engine(study.engine)
+@functools.cache
+def _local_version(engine: str) -> str | None:
+    return engine_versions([engine])[engine]
+
+
+def run_task(task: Task, workroot: str, timeout_s: float) -> dict[str, Any]:
+    """One run, wherever the pool puts it; returns its record (the caller stores it). The run
+    directory is GRANBENCH_WORKDIR/<id> when that is set where the run executes, else
+    workroot/<id> (the study directory's work/)."""
+    engine = get_engine(task.engine)
     t0 = time.perf_counter()
     base = {"id": task.id, "kind": task.kind, "engine": engine.name, "point": task.point,
-            "params": dataclasses.asdict(task.params)}
+            "params": dataclasses.asdict(task.params), "host": socket.gethostname()}
+    here = _local_version(task.engine)
+    if here != task.version:  # a worker unlike the others: its result would not match the id
+        return {**base, "status": "engine_not_found", "engine_version": here or "",
+                "message": f"{engine.name} here is {here or 'not installed'}, the study "
+                f"expects {task.version}", "summary": {}, "log_tail": "", "wall_s": 0.0}
+    rundir = Path(os.environ.get("GRANBENCH_WORKDIR") or workroot) / task.id
     try:
-        r = run_scene(task.kind, engine, task.params, store.root / "work" / task.id, timeout_s)
-        record = {**base, "status": r.run.status.value, "message": r.run.message,
-                  "engine_version": r.run.engine_version, "summary": r.summary,
-                  "log_tail": r.run.log_tail, "wall_s": time.perf_counter() - t0}
+        r = run_scene(task.kind, engine, task.params, rundir, timeout_s)
+        return {**base, "status": r.run.status.value, "message": r.run.message,
+                "engine_version": r.run.engine_version, "summary": r.summary,
+                "log_tail": r.run.log_tail, "wall_s": time.perf_counter() - t0}
     except GranbenchError as exc:  # e.g. a grid point the engine refuses: a failed run
-        record = {**base, "status": "deck_error", "message": str(exc), "engine_version": "",
-                  "summary": {}, "log_tail": "", "wall_s": time.perf_counter() - t0}
-    store.put(record)
-    return record
+        return {**base, "status": "deck_error", "message": str(exc), "engine_version": "",
+                "summary": {}, "log_tail": "", "wall_s": time.perf_counter() - t0}
 
 
 class Progress:
@@ -113,77 +133,76 @@ class Progress:
             print(file=sys.stderr)
 
 
-def _pool(tasks: list[Task], study: Study, store: Store, workers: int, timeout_s: float,
-          progress: Progress) -> list[dict[str, Any]]:
-    if not tasks:
-        return []
-    results = []
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(_execute, t, study, store, timeout_s) for t in tasks]
-        for f in as_completed(futures):
-            results.append(f.result())
-            progress.update(results[-1])
-    return results
+def _run(pool: Pool, tasks: list[Task], store: Store, timeout_s: float, progress: Progress,
+         log: Callable[[str], None]) -> None:
+    def done(_task: Task, record: dict[str, Any]) -> None:
+        store.put(record)
+        progress.update(record)
+
+    fn = functools.partial(run_task, workroot=str(store.root.resolve() / "work"),
+                           timeout_s=timeout_s)
+    pool.run(fn, tasks, done, log)
 
 
 def pending(tasks: list[Task], store: Store, retry_failed: bool) -> list[Task]:
-    def todo(t: Task) -> bool:
-        r = store.get(t.id)
-        return r is None or (retry_failed and r["status"] != "ok")
-    return [t for t in tasks if todo(t)]
+    done = store.entries()[0]  # the index: a resumed big study reads no records for this
+    return [t for t in tasks
+            if t.id not in done or (retry_failed and done[t.id].status != "ok")]
+
+
+def _theta(store: Store, task: Task, log: Callable[[str], None]) -> float | None:
+    rec = store.get(task.id) or {}
+    theta = (rec.get("summary") or {}).get("theta_a_deg", math.nan)
+    if rec.get("status") == "ok" and theta == theta:  # not NaN
+        return float(theta)
+    log(f"{task.engine} packing {task.seed}: no avalanche angle "
+        f"({rec.get('message', 'tilt failed')}); its runs are skipped")
+    return None
 
 
 def run_study(study: Study, workers: int | None = None, retry_failed: bool = False,
               timeout_s: float = 3600.0, quiet: bool = False,
-              log: Callable[[str], None] = print) -> dict[str, int]:
+              log: Callable[[str], None] = print, scheduler: str | None = None
+              ) -> dict[str, int]:
+    """Every run of the study's selected engines; `scheduler` is a Dask scheduler address
+    (or scheduler file) instead of the local pool. Returns ok / failed counts."""
     store = Store(Path(study.out))
-    engine = get_engine(study.engine)
-    found = engine.find()
-    if found is None:
-        raise GranbenchError(engine.missing_message())
-    workers = workers or max(1, os.cpu_count() or 1)
-    with store.lock():
-        store.root.joinpath("study.json").write_text(json.dumps(dataclasses.asdict(study),
-                                                                indent=1))
-        log(f"study {study.name}: scene {study.scene} on {engine.name} ({found.version}), "
-            f"{len(study.points())} points x {study.repeats} packings -> {store.root}")
+    engines = study.run_engines
+    with make_pool(scheduler, workers) as pool, store.lock():
+        versions = pool.versions(engines, log)
+        store.reconcile_index()  # after a kill -9 the index may lack the last line
+        store.root.joinpath("study.json").write_text(json.dumps(study.as_json(), indent=1))
+        log(f"study {study.name}: scene {study.scene} on "
+            + ", ".join(f"{e} ({versions[e]})" for e in engines)
+            + f", {len(study.points())} points x {study.repeats} packings -> {store.root}"
+            + ("" if scheduler is None else f" [{pool.describe()}]"))
         seeds = range(study.repeats)
-        thetas: dict[int, float] = {}
-        tilts = [tilt_task(study, s, found.version) for s in seeds] \
+        tilts = [tilt_task(study, e, s, versions[e]) for e in engines for s in seeds] \
             if study.theta_a == "tilt" else []
         todo = pending(tilts, store, retry_failed)
-        n_scene = len(study.points()) * study.repeats
+        n_scene = len(study.points()) * study.repeats * len(engines)
         progress = Progress(len(todo) + n_scene, quiet)
-        _pool(todo, study, store, workers, timeout_s, progress)
-        for s in seeds:
-            if study.theta_a != "tilt":
-                thetas[s] = float(study.theta_a)
-                continue
-            rec = store.get(tilts[s].id) or {}
-            theta = (rec.get("summary") or {}).get("theta_a_deg", math.nan)
-            if rec.get("status") == "ok" and theta == theta:  # not NaN
-                thetas[s] = float(theta)
-            else:
-                log(f"packing {s}: no avalanche angle ({rec.get('message', 'tilt failed')}); "
-                    "its runs are skipped")
+        _run(pool, todo, store, timeout_s, progress, log)
+        fixed_theta = None if study.theta_a in ("tilt", None) else float(study.theta_a)
+        thetas = {(t.engine, t.seed): _theta(store, t, log) for t in tilts} if tilts else \
+            {(e, s): fixed_theta for e in engines for s in seeds}
         tasks: list[Task] = []
-        for s in thetas:
-            ok, refused = scene_tasks(study, s, thetas[s], found.version)
+        for (e, s), theta in thetas.items():
+            if theta is None and tilts:  # that packing's tilt run failed: logged above
+                continue
+            ok, refused = scene_tasks(study, e, s, theta, versions[e])
             tasks += ok
             for record in refused:
                 if not store.has(record["id"]):
                     store.put(record)
         todo = pending(tasks, store, retry_failed)
         progress.total = progress.done + len(todo)
-        _pool(todo, study, store, workers, timeout_s, progress)
+        _run(pool, todo, store, timeout_s, progress, log)
         progress.close()
+        store.reconcile_index()
         store.write_h5()
     return status_counts(store)
 
 
-def status_counts(store: Store) -> dict[str, int]:
-    counts: dict[str, int] = {}
-    for r in store.records():
-        key = "ok" if r["status"] == "ok" else "failed"
-        counts[key] = counts.get(key, 0) + 1
-    return counts
+def status_counts(store: Store, engine: str | None = None) -> dict[str, int]:
+    return store.counts(engine)

@@ -68,7 +68,8 @@ def theta_a_of(spec: dict[str, Any], tilts: pd.DataFrame) -> float | None:
     ok = tilts[tilts.status == "ok"] if len(tilts) else tilts
     if len(ok):
         return float(ok.theta_a_deg.mean())
-    return None if spec.get("theta_a", "tilt") == "tilt" else float(spec["theta_a"])
+    theta = spec.get("theta_a", "tilt")
+    return None if theta in ("tilt", None) else float(theta)
 
 
 def slider_section(spec: dict[str, Any], runs: pd.DataFrame, keys: list[str],

@@ -4,6 +4,7 @@
     name = "quick"
     scene = "slider"            # the scene swept
     engine = "auto"             # liggghts when installed, else reference; or a name
+    # engines = ["liggghts", "yade", "reference"]   # or: the same grid on several engines
     repeats = 4                 # packings (seeds 0 .. repeats-1)
     theta_a = "tilt"            # avalanche angle per packing from the tilt scene, or a number
     [fixed]                     # scene parameters shared by every run
@@ -19,6 +20,7 @@ Every error names the file and the key, in one line.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import tomllib
 from dataclasses import dataclass, field
@@ -32,8 +34,11 @@ from granbench.params import fields_of, with_overrides
 from granbench.scenes.bed import BedParams
 from granbench.scenes.tilt import TiltParams
 
-STUDY_KEYS = {"name", "scene", "engine", "repeats", "theta_a", "out"}
-SWEEPABLE_SCENES = ("slider",)
+STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out"}
+SWEEPABLE_SCENES = ("slider", "point-load", "drag")
+# how each scene gets its avalanche angle: measured by the tilt scene on the run's own 3D bed
+# ("tilt"), or a number; the 2D point-load layer has no tilt scene; drag is horizontal
+THETA_A = {"slider": ("tilt", "number"), "point-load": ("number",), "drag": ()}
 
 
 @dataclass(frozen=True)
@@ -41,13 +46,27 @@ class Study:
     path: str
     name: str
     scene: str
-    engine: str
+    engines: tuple[str, ...]  # every engine of the study (study.json records them all)
     repeats: int
-    theta_a: str | float
+    theta_a: str | float | None  # None: the scene has none (drag)
     out: str
     fixed: dict[str, Any] = field(default_factory=dict)
     grid: dict[str, list[Any]] = field(default_factory=dict)
     tilt: dict[str, Any] = field(default_factory=dict)
+    selected: tuple[str, ...] = ()  # the engines this invocation runs (`--engine`): default all
+
+    @property
+    def run_engines(self) -> tuple[str, ...]:
+        return self.selected or self.engines
+
+    def as_json(self) -> dict[str, Any]:
+        """What study.json records: the file's definition, every engine included."""
+        doc = dataclasses.asdict(self)
+        doc.pop("selected")
+        doc["engines"] = list(self.engines)
+        if len(self.engines) == 1:
+            doc["engine"] = self.engines[0]  # readers of single-engine studies keep working
+        return doc
 
     def points(self) -> list[dict[str, Any]]:
         keys = sorted(self.grid)
@@ -61,6 +80,55 @@ def default_engine() -> str:
 
 def _err(path: Path, key: str, message: str) -> InputError:
     return InputError(f"{path.name}: {key}", message)
+
+
+def _theta_a(path: Path, scene: str, head: dict[str, Any]) -> str | float | None:
+    allowed = THETA_A[scene]
+    if not allowed:
+        if "theta_a" in head:
+            raise _err(path, "study.theta_a", f"scene {scene} runs on a horizontal bed: "
+                       "no avalanche angle to give; remove the key")
+        return None
+    theta_a = head.get("theta_a", "tilt" if "tilt" in allowed else None)
+    if theta_a == "tilt" and "tilt" in allowed:
+        return theta_a
+    what = '"tilt" or a number' if "tilt" in allowed else "a number"
+    if (theta_a is None or isinstance(theta_a, bool) or not isinstance(theta_a, int | float)
+            or not 1.0 <= theta_a <= 89.0):
+        raise _err(path, "study.theta_a", f"expected {what} in [1, 89] deg for scene "
+                   f"{scene}, got {theta_a!r}")
+    return float(theta_a)
+
+
+def _engines(path: Path, head: dict[str, Any], only: str | None
+             ) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(every engine of the study, the engines to run now). A single `engine` is replaced by
+    `--engine`; a list `engines` is restricted by it to one of its members."""
+    if "engine" in head and "engines" in head:
+        raise _err(path, "study.engines", "give either engine = \"...\" or engines = [...], "
+                   "not both")
+    if "engines" not in head:
+        eng = only or head.get("engine", "auto")
+        if eng == "auto":
+            eng = default_engine()
+        if eng not in ENGINES:
+            key = "--engine" if only else "study.engine"
+            raise _err(path, key, f"{eng!r} is not allowed; one of auto, " + ", ".join(ENGINES))
+        return (eng,), ()
+    names = head["engines"]
+    if not isinstance(names, list) or not names:
+        raise _err(path, "study.engines", "expected a non-empty list of engine names, one of "
+                   + ", ".join(ENGINES))
+    for i, name in enumerate(names):
+        if name not in ENGINES:
+            raise _err(path, "study.engines", f"{name!r} is not allowed; one of "
+                       + ", ".join(ENGINES))
+        if name in names[:i]:
+            raise _err(path, "study.engines", f"{name!r} is listed twice")
+    if only is not None and only not in names:
+        raise _err(path, "--engine", f"{only!r} is not one of the study's engines: "
+                   + ", ".join(names))
+    return tuple(names), ((only,) if only else ())
 
 
 def load(path: Path, engine: str | None = None, out: str | None = None) -> Study:
@@ -82,20 +150,11 @@ def load(path: Path, engine: str | None = None, out: str | None = None) -> Study
     if scene not in SWEEPABLE_SCENES:
         raise _err(path, "study.scene", f"{scene!r} is not allowed; one of "
                    + ", ".join(SWEEPABLE_SCENES))
-    eng = engine or head.get("engine", "auto")
-    if eng == "auto":
-        eng = default_engine()
-    if eng not in ENGINES:
-        raise _err(path, "study.engine", f"{eng!r} is not allowed; one of auto, "
-                   + ", ".join(ENGINES))
+    engines, selected = _engines(path, head, engine)
     repeats = head.get("repeats", 4)
     if not isinstance(repeats, int) or isinstance(repeats, bool) or not 1 <= repeats <= 10000:
         raise _err(path, "study.repeats", f"expected an integer in [1, 10000], got {repeats!r}")
-    theta_a = head.get("theta_a", "tilt")
-    if theta_a != "tilt" and (isinstance(theta_a, bool) or not isinstance(theta_a, int | float)
-                              or not 1.0 <= theta_a <= 89.0):
-        raise _err(path, "study.theta_a", f"expected \"tilt\" or a number in [1, 89] deg, "
-                   f"got {theta_a!r}")
+    theta_a = _theta_a(path, scene, head)
     fixed, grid, tilt = doc.get("fixed", {}), doc.get("grid", {}), doc.get("tilt", {})
     bed_names = set(fields_of(BedParams))
     for key in tilt:
@@ -113,14 +172,15 @@ def load(path: Path, engine: str | None = None, out: str | None = None) -> Study
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
             raise _err(path, f"grid.{key}", "expected a non-empty list of values")
-    study = Study(str(path), head.get("name", path.stem), scene, eng, repeats, theta_a,
-                  out or head.get("out", f"results/{path.stem}"), fixed, grid, tilt)
+    study = Study(str(path), head.get("name", path.stem), scene, engines, repeats, theta_a,
+                  out or head.get("out", f"results/{path.stem}"), fixed, grid, tilt,
+                  selected)
     try:
         with_overrides(TiltParams(), tilt)
     except InputError as exc:
         raise _err(path, f"tilt.{exc.field}", exc.message) from None
     # every grid point must be a valid parameter set (nothing runs otherwise)
-    theta_probe = {} if theta_a == "tilt" else {"theta_a_deg": theta_a}
+    theta_probe = {} if theta_a in ("tilt", None) else {"theta_a_deg": theta_a}
     for point in study.points():
         try:
             catalog.params_for(scene, {**fixed, **point, **theta_probe})

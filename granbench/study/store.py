@@ -6,6 +6,13 @@ nothing finished is lost, nothing half-written looks finished. `study.h5` (h5py)
 records as one table per kind plus provenance; it is rebuilt from the records, again through a
 temporary file and a rename, so it is always readable.
 
+`index.tsv` lets `granbench status` count 10^5 runs without reading 10^5 JSON files: one line
+`id kind engine status inode` is appended after each record is renamed into place. The records
+stay the truth; the index is only a cache of them, checked against a directory listing: a
+record whose inode has no matching line (killed between the rename and the append, or a retried
+run) is read from its JSON, and a line whose record is gone counts for nothing. `granbench run`
+rewrites the index from the records whenever the two disagree.
+
 A run id is a hash of the engine, its version and the fully resolved parameters.
 """
 
@@ -18,14 +25,15 @@ import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
-
-import h5py
-import numpy as np
-import pandas as pd
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from granbench import __version__
 from granbench.errors import InputError
+
+if TYPE_CHECKING:  # pandas and h5py are imported where used: `status` must start fast
+    import pandas as pd
+
+INDEX = "index.tsv"
 
 
 def run_id(kind: str, engine: str, version: str, params: dict[str, Any]) -> str:
@@ -34,10 +42,24 @@ def run_id(kind: str, engine: str, version: str, params: dict[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+class Entry(NamedTuple):
+    """What status needs of one record (a tuple: 10^5 of them are built per status)."""
+
+    kind: str
+    engine: str
+    status: str
+    inode: str  # of the record file, as the directory listing gives it
+
+
+def _line(rid: str, e: Entry) -> str:
+    return f"{rid}\t{e.kind}\t{e.engine}\t{e.status}\t{e.inode}\n"
+
+
 class Store:
     def __init__(self, root: Path):
         self.root = Path(root)
         self.records_dir = self.root / "records"
+        self.index_path = self.root / INDEX
 
     def has(self, rid: str) -> bool:
         return (self.records_dir / f"{rid}.json").exists()
@@ -53,15 +75,87 @@ class Store:
         record = {**record, "granbench_version": __version__}
         final = self.records_dir / f"{record['id']}.json"
         tmp = final.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(json.dumps(record, indent=1, default=str))
+        with open(tmp, "w") as fh:
+            fh.write(json.dumps(record, indent=1, default=str))
+            inode = str(os.fstat(fh.fileno()).st_ino)
         os.replace(tmp, final)
+        self._append(_line(record["id"], Entry(record["kind"], record["engine"],
+                                               record["status"], inode)))
 
+    def _append(self, text: str) -> None:
+        # one write() on an O_APPEND file: a line is either whole or absent
+        fd = os.open(self.index_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            os.write(fd, text.encode())
+        finally:
+            os.close(fd)
+
+    # --- fast counting ----------------------------------------------------------------------
+    def _read_index(self) -> tuple[dict[str, Entry], int]:
+        """Last line per id wins (a retried run appends a new one); malformed lines (a torn
+        tail) are skipped. Returns the entries and the number of lines read."""
+        entries: dict[str, Entry] = {}
+        try:
+            text = self.index_path.read_text()
+        except FileNotFoundError:
+            return entries, 0
+        lines = text.split("\n")
+        lines.pop()  # the part after the last newline: empty, or a line never finished
+        for line in lines:
+            rid, *rest = line.split("\t")
+            if len(rest) == 4 and rest[3].isdigit():
+                entries[rid] = Entry._make(rest)
+        return entries, len(lines)
+
+    def entries(self) -> tuple[dict[str, Entry], bool]:
+        """Every record's kind, engine and status, from the index where it matches the records
+        directory, else from the record itself. Also says whether the index needs rewriting."""
+        indexed, n_lines = self._read_index()
+        out: dict[str, Entry] = {}
+        if self.records_dir.is_dir():
+            with os.scandir(self.records_dir) as it:
+                for de in it:
+                    if not de.name.endswith(".json"):
+                        continue
+                    rid, inode = de.name[:-5], str(de.inode())
+                    e = indexed.get(rid)
+                    if e is None or e.inode != inode:
+                        try:
+                            r = json.loads(Path(de.path).read_text())
+                        except FileNotFoundError:  # removed since the listing
+                            continue
+                        e = Entry(r["kind"], r["engine"], r["status"], inode)
+                    out[rid] = e
+        return out, out != indexed or n_lines != len(indexed)
+
+    def reconcile_index(self) -> bool:
+        """Rewrite the index from the records when they disagree (call with the lock held).
+        Returns whether it was rewritten."""
+        entries, stale = self.entries()
+        if not stale:
+            return False
+        tmp = self.index_path.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text("".join(_line(rid, e) for rid, e in sorted(entries.items())))
+        os.replace(tmp, self.index_path)
+        return True
+
+    def counts(self, engine: str | None = None) -> dict[str, int]:
+        """{"ok": n, "failed": m} over every record (of one engine if given)."""
+        c = {"ok": 0, "failed": 0}
+        for e in self.entries()[0].values():
+            if engine is None or e.engine == engine:
+                c["ok" if e.status == "ok" else "failed"] += 1
+        return c
+
+    # --- full records -----------------------------------------------------------------------
     def records(self) -> list[dict[str, Any]]:
         if not self.records_dir.is_dir():
             return []
         return [json.loads(p.read_text()) for p in sorted(self.records_dir.glob("*.json"))]
 
     def table(self, kind: str) -> pd.DataFrame:
+        import pandas as pd
+
         rows = []
         for r in self.records():
             if r["kind"] != kind:
@@ -73,6 +167,9 @@ class Store:
 
     def write_h5(self) -> Path:
         """study.h5: one group per kind with a column per field, plus the records' JSON."""
+        import h5py
+        import numpy as np
+
         final = self.root / "study.h5"
         tmp = final.with_suffix(f".tmp{os.getpid()}")
         records = self.records()

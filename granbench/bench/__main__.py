@@ -1,0 +1,143 @@
+"""python3 -m granbench.bench stability|overhead [--quick] [--engine E ...] [--out DIR]
+
+stability: timestep sweeps of the packed box (hertz, hooke) and of the elastic gas, the
+Young's-modulus sweep of the resting column, the memory scaling and (full configuration only)
+the long gas run, on every installed engine; writes stability.csv / .json / .png.
+overhead: granbench's fixed cost per run against the engine's time; writes overhead.json.
+--quick is the smallest configuration (seconds per engine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import granbench
+from granbench.bench import memory, overhead, report, stability
+from granbench.engines import get_engine
+from granbench.errors import GranbenchError, InputError
+
+ENGINES = ("liggghts", "yade", "reference")
+LONG_STEPS = 1_000_000
+LONG_SLOW = 100_000
+DEFAULT_OUT = Path(granbench.__file__).resolve().parent.parent / "bench" / "results"
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python3 -m granbench.bench", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("command", choices=("stability", "overhead"))
+    ap.add_argument("--quick", action="store_true", help="smallest configuration")
+    ap.add_argument("--engine", action="append", choices=ENGINES,
+                    help="engine to run (repeatable; default: every installed one)")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results directory")
+    ap.add_argument("--work", type=Path, default=None,
+                    help="run directories (default: a fresh temporary directory)")
+    ap.add_argument("--long-steps", type=int, default=LONG_STEPS,
+                    help="steps of the long gas run (full configuration)")
+    ap.add_argument("--long-engine", action="append", choices=ENGINES,
+                    help="engines for the long run (default: all; YADE and the reference "
+                    "run at most 10^5 steps)")
+    return ap
+
+
+def _engines(names: list[str] | None, log) -> list:
+    out = []
+    for name in names or ENGINES:
+        engine = get_engine(name)
+        if engine.find() is None:
+            if names:
+                raise InputError("engine", f"{name} is not installed: "
+                                 f"{engine.missing_message()}")
+            log(f"skipping {name}: not installed")
+            continue
+        out.append(engine)
+    return out
+
+
+def run_stability(engines: list, size: str, work: Path, long_steps: int,
+                  long_engines: list[str], log, checkpoint=None) -> dict[str, Any]:
+    """Every part on every engine; `checkpoint(doc)` after each engine (partial results)."""
+    from granbench.bench import probes
+
+    doc: dict[str, Any] = {"configuration": size, "box": [], "gas": [], "stiffness": [],
+                           "memory": [], "long_run": []}
+    t0 = time.perf_counter()
+    bed = probes.prepare_box(size, work)
+    for engine in engines:
+        for model in ("hertz", "hooke"):
+            res = stability.stability_sweep(engine, model, size, work, bed=bed)
+            doc["box"].append(res)
+            s = res["summary"]
+            log(f"box {engine.name} {model}: ok up to {s['largest_ok_fraction']} dt_R, failed "
+                f"at {s['smallest_failed_fraction']}; / network dt_c "
+                f"{s.get('ratio_to_network', float('nan')):.3f}; suspect {len(s['suspect'])}")
+        res = stability.gas_sweep(engine, size, work, bisect=size == "full")
+        doc["gas"].append(res)
+        log(f"gas {engine.name}: drift exponent {res['summary']['drift_exponent']}, ok up to "
+            f"{res['summary']['largest_ok_fraction']} t_c")
+        res = stability.stiffness_sweep(engine, size, work)
+        doc["stiffness"].append(res)
+        log(f"column {engine.name}: 1 % d at E = {res['summary'].get('young_at_1pct_max')} "
+            f"(analytic {res['summary']['young_at_1pct_max_expected']})")
+        res = memory.memory_scaling(engine, size, work)
+        doc["memory"].append(res)
+        log(f"memory {engine.name}: {res['summary'].get('bytes_per_grain')} B/grain, 2 GiB at "
+            f"{res['summary'].get('grains_at_2gib_extrapolated')} grains (extrapolated)")
+        if size == "full" and engine.name in long_engines:
+            # 10^6 steps take ~1 ms each in YADE and the reference (Python per step): 10^5
+            steps = long_steps if engine.name == "liggghts" else min(long_steps, LONG_SLOW)
+            res = stability.long_run(engine, steps, work)
+            doc["long_run"].append(res)
+            log(f"long run {engine.name}: {res['status']} drift {res.get('energy_drift_max')} "
+                f"in {res['wall_s']:.0f} s")
+        if checkpoint is not None:
+            checkpoint(_finish(doc, t0))
+    return _finish(doc, t0)
+
+
+def _finish(doc: dict[str, Any], t0: float) -> dict[str, Any]:
+    doc["suspect_runs"] = [q for key in ("box", "gas") for sweep in doc[key]
+                           for q in sweep["summary"]["suspect"]]
+    doc["wall_s"] = time.perf_counter() - t0
+    return doc
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    size = "quick" if args.quick else "full"
+
+    def log(msg: str) -> None:
+        print(msg, flush=True)
+
+    try:
+        engines = _engines(args.engine, log)
+        work = args.work or Path(tempfile.mkdtemp(prefix="granbench-bench-"))
+        if args.command == "overhead":
+            results = []
+            for engine in engines:
+                res = overhead.measure(engine, size, work, repeats=3 if args.quick else 5)
+                results.append(res)
+                log(f"overhead {engine.name}: fixed {res['fixed_cost_s'] * 1000:.0f} ms per "
+                    f"run = {100 * res['fraction_of_30s_run']:.2f} % of a 30 s run")
+            path = report.write_json(args.out / "overhead.json",
+                                     {"configuration": size, "engines": results})
+            log(str(path))
+            return 0 if all(r["all_ok"] for r in results) else 1
+        doc = run_stability(engines, size, work, args.long_steps,
+                            args.long_engine or list(ENGINES), log,
+                            checkpoint=lambda d: report.write_stability(args.out, d))
+        for path in report.write_stability(args.out, doc):
+            log(str(path))
+        return 1 if doc["suspect_runs"] else 0
+    except GranbenchError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
