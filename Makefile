@@ -41,8 +41,9 @@ compare:
 	$(PYTHON) -m granbench run studies/compare.toml
 	$(PYTHON) -m granbench compare results/compare
 
+# One test file per worker and one worker per core: the engine tests are single-threaded.
 unit:
-	$(PYTHON) -m pytest -q
+	$(PYTHON) -m pytest -q -n auto --dist loadfile
 
 verify:
 	$(PYTHON) -m granbench verify --json results/verify.json

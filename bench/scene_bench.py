@@ -65,7 +65,8 @@ def mean_sem(xs: list[float]) -> tuple[float, float]:
     return m, s / math.sqrt(n)
 
 
-def bench_engine(name: str, base: dict[str, Any], seeds: int, work: Path) -> dict[str, Any]:
+def bench_engine(name: str, base: dict[str, Any], seeds: int, work: Path,
+                 timing_only: bool = False) -> dict[str, Any]:
     engine = get_engine(name)
     out: dict[str, Any] = {"engine": name, "version": engine.find().version}
     slider = SliderParams(**base)
@@ -83,6 +84,15 @@ def bench_engine(name: str, base: dict[str, Any], seeds: int, work: Path) -> dic
     # tilt: early stop at the avalanche vs the full sweep to theta_max
     tilt, t_tilt = timed(run_scene, "tilt", engine, tilt_base, work / name / "tilt", 7200.0)
     theta_a = check(tilt, "tilt").summary["theta_a_deg"]
+    if timing_only:  # one run per scene: its wall time at this size, no skip comparison
+        sp = dataclasses.replace(slider, theta_a_deg=theta_a if theta_a == theta_a else 28.0)
+        sl, t_sl = timed(run_scene, "slider", engine, sp, work / name / "slider", 7200.0)
+        check(sl, "slider")
+        out["tilt"] = {"theta_a_deg": theta_a, "early_stop_s": t_tilt}
+        out["slider"] = {"outcome": sl.summary["outcome"], "distance_d": sl.summary["distance_d"],
+                         "early_stop_s": t_sl,
+                         "followed_s": float(sl.tables["series"].time.iloc[-1])}
+        return out
     full = dataclasses.replace(tilt_base, avalanche_disp_d=100.0)
     tfull, t_tfull = timed(run_scene, "tilt", engine, full, work / name / "tilt-full", 7200.0)
     theta_full = avalanche_angle(check(tfull, "tilt full").tables["series"],
@@ -130,6 +140,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--engines", default="liggghts,reference,yade")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="small beds (minutes, not hours)")
+    ap.add_argument("--timing-only", action="store_true",
+                    help="one run per scene (bed, tilt, slider): wall times, no comparisons")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     base = dict(QUICK) if args.quick else {}
@@ -140,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="granbench-scenes-") as tmp:
         for name in args.engines.split(","):
             t0 = time.perf_counter()
-            doc["engines"][name] = bench_engine(name, base, args.seeds, Path(tmp))
+            doc["engines"][name] = bench_engine(name, base, args.seeds, Path(tmp),
+                                                args.timing_only)
             doc["engines"][name]["total_s"] = time.perf_counter() - t0
             print(json.dumps(doc["engines"][name], indent=1), flush=True)
             out.parent.mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,13 @@ engines (four packings give a poor spread for one engine alone: LIGGGHTS' first 
 to 1.3 deg, its fourth is 6 deg lower). Each angle must also lie in the physical range
 15-40 deg.
 
+The bed scene is compared on the same runs: each engine's mean packing fraction of its four
+beds. They are not equal: YADE packs denser (measured 0.566-0.575 against LIGGGHTS'
+0.555-0.568 and the reference's 0.549-0.573), an offset of ~0.01 that is larger than the
+spread over packings (~0.005) and not explained yet; the test holds the three within 0.025 of
+each other, the difference a pour can make (a random loose packing at 0.55 against a random
+close one at 0.64), so that a change in how any engine pours or settles shows.
+
 About 6 min on 2 cores (the reference's and YADE's beds are most of it).
 """
 
@@ -40,9 +47,9 @@ pytestmark = [
 
 
 @pytest.fixture(scope="module")
-def angles(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[float]]:
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[dict[str, float]]]:
     root = tmp_path_factory.mktemp("tilt-cross")
-    out: dict[str, list[float]] = {}
+    out: dict[str, list[dict[str, float]]] = {}
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("GRANBENCH_CACHE", str(root / "cache"))
         for name, engine in ENGINES.items():
@@ -51,9 +58,22 @@ def angles(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[float]]:
                 r = run_scene("tilt", engine, TiltParams(**BED, seed=seed),
                               root / name / str(seed), timeout_s=600)
                 assert r.run.ok, f"{name} seed {seed}: {r.run.message}\n{r.run.log_tail}"
-                out[name].append(r.summary["theta_a_deg"])
-    print("\ntheta_a per packing:", {k: [round(t, 2) for t in v] for k, v in out.items()})
+                out[name].append(r.summary)
+    print("\ntheta_a, packing fraction per packing:",
+          {k: [(round(s["theta_a_deg"], 2), round(s["packing_fraction"], 4)) for s in v]
+           for k, v in out.items()})
     return out
+
+
+@pytest.fixture(scope="module")
+def angles(runs: dict[str, list[dict[str, float]]]) -> dict[str, list[float]]:
+    return {k: [s["theta_a_deg"] for s in v] for k, v in runs.items()}
+
+
+def test_packing_fractions_are_close(runs: dict[str, list[dict[str, float]]]) -> None:
+    means = {k: statistics.mean(s["packing_fraction"] for s in v) for k, v in runs.items()}
+    assert all(0.5 < m < 0.65 for m in means.values()), means
+    assert max(means.values()) - min(means.values()) < 0.025, means
 
 
 def _pooled_sd(angles: dict[str, list[float]]) -> float:

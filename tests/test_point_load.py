@@ -1,24 +1,35 @@
 """Scene point-load (2D): pure parts (slope fit, threshold, P*, input errors) and the real
-engines on a small layer (the threshold exists and falls as theta approaches theta_a)."""
+engines on a small layer (the threshold exists and falls as theta approaches theta_a); YADE's
+disks (2D mass, inertia, out-of-plane constraint), its run from the command line, and the three
+engines on one layer."""
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
+import os
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from granbench import contact
 from granbench.engines import get_engine
 from granbench.errors import InputError
 from granbench.params import validate, with_overrides
+from granbench.pipeline import run_case
 from granbench.scenes import point_load as pl
 from granbench.scenes.grains import GRAVITY
 
 # small and fast: 300 disks in a 20 d box, dt at 0.3 Rayleigh steps, a quick ramp
 SMALL = dict(n_disks=300, width_d=20.0, timestep_fraction=0.3, relax_s=0.1,
              p_star_rate=50.0)
+ROOT = Path(__file__).resolve().parents[1]
 ANGLES = (15.0, 10.0, 5.0)  # Delta-theta [deg]: theta 11, 16, 21 below theta_a = 26
 
 
@@ -106,7 +117,8 @@ def _engine_thresholds(name, tmp_path):
     return out
 
 
-@pytest.mark.parametrize("name", ["reference", "liggghts"])
+@pytest.mark.parametrize("name", ["reference", "liggghts",
+                                  pytest.param("yade", marks=[pytest.mark.yade])])
 def test_threshold_falls_towards_theta_a(name, tmp_path, monkeypatch):
     monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))  # one packing, fresh
     if name == "liggghts" and shutil.which("liggghts") is None:
@@ -118,5 +130,167 @@ def test_threshold_falls_towards_theta_a(name, tmp_path, monkeypatch):
     # the ends only, and only for this packing (seed 0): 300 disks are one noisy sample. With
     # the KE-relaxed rest P* at Delta-theta 15/10/5 was reference 5.42/3.69/2.93, LIGGGHTS
     # 6.68/10.41/5.77 (not monotonic); seeds 1-3 did not even keep first > last on both
-    # engines (reference seed 3: 2.44/5.89/7.32), so no monotonic fall is asserted here
+    # engines (reference seed 3: 2.44/5.89/7.32), so no monotonic fall is asserted here. YADE
+    # settles its own layer (another packing): 18.93/12.23/17.68, its rest at Delta-theta 5
+    # moved the slope by 4.7 deg
     assert values[0] > values[-1]
+
+
+# --- YADE: the 2D disks, the scene end to end, and the same layer on every engine ---------------
+
+needs_yade = pytest.mark.skipif(get_engine("yade").locate() is None,
+                                reason="yade (python3 + yade-double) missing")
+
+
+def _disks(xs, zs, r):
+    n = len(xs)
+    return pd.DataFrame({"id": np.arange(1, n + 1), "x": xs, "y": np.zeros(n), "z": zs,
+                         "radius": np.full(n, r), "frozen": np.zeros(n, dtype=bool)})
+
+
+def _disk_params():
+    # thickness 2 d: a sphere's mass would be 1/3 of the disk's (4/3 pi r^3 vs pi r^2 2d)
+    return validate(pl.PointLoadParams(**SMALL, thickness_d=2.0))
+
+
+@pytest.mark.yade
+@needs_yade
+@pytest.mark.parametrize("model", ["hooke", "hertz"])
+def test_yade_disk_rests_at_its_2d_weight(tmp_path, model):
+    """Disks on the base (point_bed): each sinks by its weight's overlap with the 2D mass
+    m = rho pi r^2 t (hooke m g / kn_wall, hertz (3 m g / (4 E* sqrt(r)))^(2/3)), and the
+    out-of-plane coordinate stays exactly 0 (blocked DOF). Measured: within 2e-4 (a
+    sphere's mass, a third of these disks', would sink 52 % (hertz) or 67 % (hooke) less)."""
+    p = validate(dataclasses.replace(_disk_params(), model=model))
+    r = p.diameter_m / 2
+    grains = _disks([0.25 * p.lx, 0.5 * p.lx, 0.75 * p.lx], [r + 1e-4, r + 3e-4, r + 5e-4], r)
+    ctx = pl.bed_context(p, grains)
+    run, tables = run_case(get_engine("yade"), "point_bed", ctx, tmp_path, timeout_s=120,
+                           inputs={"grains": grains})
+    assert run.ok, run.message + "\n" + run.log_tail
+    g = tables["grains"]
+    sink = r - g.z.to_numpy()
+    weight = float(pl.disk_mass(r, p)) * GRAVITY
+    if model == "hooke":
+        expected = weight / ctx["hooke_kn_wall"]
+    else:  # a grain on a wall of its own material
+        e_eff = contact.effective_modulus(p.young_pa, p.poisson)
+        expected = (3 * weight / (4 * e_eff * math.sqrt(r))) ** (2 / 3)
+    assert sink == pytest.approx(np.full(3, expected), rel=1e-3)
+    assert (g.y == 0.0).all() and (g.vy == 0.0).all()
+    assert g.x.to_numpy() == pytest.approx(grains.x.to_numpy(), abs=1e-9)  # no drift
+
+
+@pytest.mark.parametrize("name", [pytest.param("yade", marks=[pytest.mark.yade]),
+                                  pytest.param("liggghts", marks=[pytest.mark.liggghts]),
+                                  "reference"])
+def test_disks_roll_with_a_disk_inertia(tmp_path, name):
+    """Three disks on the base, gravity tilted to 10 deg (point_load's rest, no load): rolling
+    without slip (tan 10 deg < 3 mu) they accelerate at g sin / (1 + I/(m r^2)) = 2/3 g sin
+    for a disk (5/7 g sin for a sphere's inertia: 13 % less KE), so after the rest T the
+    translational KE is sum 1/2 m (2/3 g sin T)^2 with the 2D masses. Measured: within
+    0.05 % on all three engines (LIGGGHTS' 2D disks too roll with I = m r^2/2)."""
+    if get_engine(name).find() is None:
+        pytest.skip(f"{name} not installed")
+    p = _disk_params()
+    r, th = p.diameter_m / 2, math.radians(10.0)
+    m = float(pl.disk_mass(r, p))
+    z0 = r - m * GRAVITY * math.cos(th) / p.material_context()["hooke_kn_wall"]
+    grains = _disks([0.2 * p.lx, 0.4 * p.lx, 0.6 * p.lx], [z0] * 3, r)
+    ctx = pl.load_context(validate(pl.PointLoadParams(**{**SMALL, "thickness_d": 2.0},
+                                                      delta_theta_deg=16.0)),
+                          grains, [1], [2, 3])
+    rest = round(0.05 / p.dt)
+    ctx.update(theta_deg=10.0, relax_steps=rest, relax_min_steps=rest, ke_relaxed=-1.0,
+               relax_check_every=rest, steps=10, sample_every=10, check_every=10,
+               force_rate=0.0)
+    run, tables = run_case(get_engine(name), "point_load", ctx, tmp_path, timeout_s=120,
+                           inputs={"grains": grains})
+    assert run.ok, run.message + "\n" + run.log_tail
+    s = pl.contract_series(tables["series"])
+    t_rest = rest * p.dt
+    assert s.time.iloc[0] == pytest.approx(-t_rest)
+    v = 2.0 / 3.0 * GRAVITY * math.sin(th) * t_rest
+    ke0 = float(s[s.time == 0.0].ke.iloc[0])
+    assert ke0 == pytest.approx(3 * 0.5 * m * v**2, rel=0.005)
+    assert s.load.max() == 0.0
+
+
+@pytest.mark.yade
+@needs_yade
+def test_yade_point_load_from_the_command_line(tmp_path):
+    """`granbench run-scene point-load --engine yade`: a finite positive threshold reached by
+    the slope criterion (not the P* limit), the load growing as force_rate t, the layer
+    poured in the plane (y = 0 in the raw YADE output)."""
+    env = dict(os.environ, GRANBENCH_CACHE=str(tmp_path / "cache"),
+               PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    sets = [a for k, v in SMALL.items() for a in ("--set", f"{k}={v}")]
+    out = tmp_path / "out"
+    q = subprocess.run([sys.executable, "-m", "granbench", "run-scene", "point-load",
+                        "--engine", "yade", *sets, "-o", str(out)], capture_output=True,
+                       text=True, env=env, timeout=600)
+    assert q.returncode == 0, q.stdout + q.stderr
+    res = json.loads((out / "result.json").read_text())
+    assert res["status"] == "ok" and res["engine"] == "yade", res
+    summ = res["summary"]
+    p = validate(pl.PointLoadParams(**SMALL))
+    assert summ["destabilized"] and 0.0 < summ["p_star"] < p.p_star_max, summ
+    assert summ["relaxed"], summ
+    series = pd.read_csv(out / "series.csv")
+    after = series[series.time >= 0]
+    # the run stopped at the first sample past the criterion, well before the P* limit
+    dev = (after.slope_deg - after.slope_deg.iloc[0]).abs().to_numpy()
+    assert dev[-1] > p.criterion_deg and (dev[:-1] <= p.criterion_deg).all()
+    assert after.p_star.iloc[-1] < p.p_star_max
+    assert after.load.to_numpy() == pytest.approx(p.force_rate * p.n_loaded
+                                                  * after.time.to_numpy(), rel=1e-9, abs=1e-15)
+    raw = np.loadtxt(out / "bed" / "out_grains.txt", ndmin=2)  # id x y z vx vy vz radius
+    assert len(raw) == p.n_disks and (raw[:, 2] == 0.0).all() and (raw[:, 5] == 0.0).all()
+
+
+# Delta-theta 10 on the seed-0 layer settled by the reference engine
+CROSS_DTH = 10.0
+CROSS_TOL = 0.35
+
+
+@pytest.mark.yade
+@pytest.mark.liggghts
+def test_engines_agree_on_the_same_layer(tmp_path, monkeypatch):
+    """One settled layer (seed 0, reference engine), loaded on YADE, LIGGGHTS and the
+    reference at Delta-theta 10 deg: (max - min) / mean of the three P* < 0.35.
+
+    Why 0.35: the engines differ in details far below the grain scale (YADE: leapfrog steps,
+    dashpots sized for the mean disk mass, a Coulomb cap on the elastic shear force only),
+    and a layer near its stability limit amplifies them as a change of packing would; the
+    engines must differ less than packings do. Measured on 300-disk layers at Delta-theta 10,
+    loaded on LIGGGHTS: P* over 7 packings (seeds 1-4 settled by LIGGGHTS, seed 0 settled by
+    each engine) 3.8 to 11.6, coefficient of variation 0.37. The three engines on one layer
+    differed by 3 to 25 % (7 layers); on this one P* = 3.94 / 3.80 / 3.69 (YADE, LIGGGHTS,
+    reference: 7 %). Each run also starts its load relaxed and ends by the slope criterion."""
+    monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))
+    engines = {n: get_engine(n) for n in ("yade", "liggghts", "reference")}
+    missing = [n for n, e in engines.items() if e.find() is None]
+    if missing:
+        pytest.skip(f"not installed: {missing}")
+    p = validate(pl.PointLoadParams(**SMALL, delta_theta_deg=CROSS_DTH))
+    layer = pl.prepare_layer(engines["reference"], p, tmp_path / "layer", 300)
+    assert layer.run.ok, layer.run.message
+    bed = layer.tables["bed"]
+    surface = pl.surface_grains(bed, p.lx, p.fit_bin_d * p.diameter_m)
+    load_ids = pl.choose_load(surface, p.lx, p.n_loaded)
+    fit_ids = [int(i) for i in surface.id if int(i) not in set(load_ids)]
+    ctx = pl.load_context(p, bed, load_ids, fit_ids)
+    m_g_d = float(pl.disk_mass(p.diameter_m / 2, p)) * GRAVITY * p.diameter_m
+    ps = {}
+    for name, eng in engines.items():
+        run, tables = run_case(eng, "point_load", ctx, tmp_path / name, timeout_s=300,
+                               inputs={"grains": bed})
+        assert run.ok, f"{name}: {run.message}\n{run.log_tail}"
+        s = pl.contract_series(tables["series"])
+        start = s[s.time >= 0].iloc[0]
+        assert start.ke / len(bed) / m_g_d < p.relax_ke_ratio, name
+        ps[name] = float(p.p_star_of(pl.threshold(s, p.criterion_deg)))
+        assert 0.0 < ps[name] < p.p_star_max, (name, ps)
+    print("P* on one layer", ps)
+    values = list(ps.values())
+    assert (max(values) - min(values)) / np.mean(values) < CROSS_TOL, ps

@@ -33,7 +33,7 @@ FILENAME = "particles.txt"
 GRAINS_FILE, GRAINS_COLUMNS = "out_grains.txt", ("id", "x", "y", "z", "vx", "vy", "vz", "radius")
 SERIES_FILE = "out_series.txt"
 SERIES_COLUMNS = (("time", "ke"), ("time", "theta_deg", "ke", "surface_disp"),
-                  ("time", "x", "y", "z", "vx", "vy", "vz"))
+                  ("time", "x", "y", "z", "vx", "vy", "vz"), ("time", "load", "slope_deg", "ke"))
 
 
 class YadeOutputError(GranbenchError):

@@ -4,7 +4,7 @@
 
 The contract's tables live in the x-z plane (y = 0); here a disk's 2D coordinates are
 (x, z): x[0] = x, x[1] = z. Disks of thickness t have mass rho pi r^2 t and inertia
-1/2 m r^2 (LIGGGHTS 2D: 2/5 m r^2, a sphere's; the rotations differ slightly). The walls
+1/2 m r^2 (as LIGGGHTS' and YADE's 2D disks: measured on a rolling disk). The walls
 (base z = 0, sides x = 0 and x = lx) share the wall material, so the pairs and walls take
 the fused 2D path (granbench.reference.fused2d) when rolling friction is 0.
 """

@@ -232,6 +232,14 @@ def threshold(series: pd.DataFrame, criterion_deg: float) -> float:
     return float(load[i - 1] + f * (load[i] - load[i - 1]))
 
 
+def contract_series(series: pd.DataFrame) -> pd.DataFrame:
+    """The point-load series with the contract's columns (time load slope_deg ke)."""
+    if set(SERIES) <= set(series.columns):
+        return series
+    raise ValueError(f"point-load series columns {list(series.columns)}, expected "
+                     f"{list(SERIES)}")
+
+
 def _bed_key(p: PointLoadParams, engine: str, version: str) -> str:
     blob = json.dumps({"scene": "point_bed", "engine": engine, "version": version,
                        **{n: getattr(p, n) for n in BED_FIELDS}}, sort_keys=True)
@@ -279,7 +287,7 @@ def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
                            params=dataclasses.asdict(p), inputs={"grains": bed})
     if not run.ok:
         return SceneResult("point_load", run)
-    series = tables["series"]
+    series = contract_series(tables["series"])
     f_c = threshold(series, p.criterion_deg)
     rest = series[series.time < 0]
     start = series[series.time >= 0].sort_values("time").iloc[0]
