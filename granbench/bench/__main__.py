@@ -1,9 +1,11 @@
-"""python3 -m granbench.bench stability|overhead [--quick] [--engine E ...] [--out DIR]
+"""python3 -m granbench.bench stability|overhead|accuracy [--quick] [--engine E ...] [--out DIR]
 
 stability: timestep sweeps of the packed box (hertz, hooke) and of the elastic gas, the
 Young's-modulus sweep of the resting column, the memory scaling and (full configuration only)
 the long gas run, on every installed engine; writes stability.csv / .json / .png.
 overhead: granbench's fixed cost per run against the engine's time; writes overhead.json.
+accuracy: the verification impacts swept over dt / t_c, error against wall time; writes
+accuracy.csv / .json / .png.
 --quick is the smallest configuration (seconds per engine).
 """
 
@@ -17,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import granbench
-from granbench.bench import memory, overhead, report, stability
+from granbench.bench import accuracy, memory, overhead, report, stability
 from granbench.engines import get_engine
 from granbench.errors import GranbenchError, InputError
 
@@ -30,7 +32,7 @@ DEFAULT_OUT = Path(granbench.__file__).resolve().parent.parent / "bench" / "resu
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python3 -m granbench.bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("command", choices=("stability", "overhead"))
+    ap.add_argument("command", choices=("stability", "overhead", "accuracy"))
     ap.add_argument("--quick", action="store_true", help="smallest configuration")
     ap.add_argument("--engine", action="append", choices=ENGINES,
                     help="engine to run (repeatable; default: every installed one)")
@@ -117,6 +119,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         engines = _engines(args.engine, log)
         work = args.work or Path(tempfile.mkdtemp(prefix="granbench-bench-"))
+        if args.command == "accuracy":
+            doc = accuracy.sweep(engines, size, work, log)
+            for path in accuracy.write(args.out, doc):
+                log(str(path))
+            for s in doc["summary"]:
+                log(f"{s['engine']} {s['item']}: cheapest 1 % at dt/t_c "
+                    f"{s['cheapest_1pct_fraction']}, Pareto {s['pareto_fractions']}")
+            return 0 if all(r["status"] == "ok" for r in doc["rows"]) else 1
         if args.command == "overhead":
             results = []
             for engine in engines:
