@@ -48,3 +48,17 @@ def glued_run(engine: Engine, p: SliderParams, out: Path) -> tuple[dict, pd.Data
     assert r.run.ok, r.run.message + "\n" + r.run.log_tail
     check_series(r.tables["series"], p)
     return r.summary, r.tables["series"]
+
+
+def check_glued(s: dict, series: pd.DataFrame, p: SliderParams, outcome: str) -> None:
+    """What a run on glued grains must show, on every engine."""
+    assert s["outcome"] == outcome, s
+    assert s["track_depth_m"] == 0.0  # nothing gives way under it
+    if outcome == "slid":
+        # stopped at the slide criterion, counted across the periodic x boundary (x unwrapped)
+        assert p.l_star <= s["distance_d"] < p.l_star + 2.0
+        assert series.x.iloc[-1] > p.lx and series.time.iloc[-1] < p.max_time_s
+        assert (series.x.diff().dropna() > -0.1 * p.diameter_m).all()  # no jump back by lx
+    else:
+        # on glued grains nothing jitters: the speed criterion ends the run early
+        assert s["distance_d"] < 3.0 and series.time.iloc[-1] < p.max_time_s - p.stop_time_s

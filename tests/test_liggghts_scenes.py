@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from slider_checks import GLUED_CASES, check_series, glued_params, glued_run
+from slider_checks import GLUED_CASES, check_glued, check_series, glued_params, glued_run
 
 from granbench.engines.liggghts import ENGINE
 from granbench.scenes.run import run_scene
@@ -141,13 +141,4 @@ def test_slider_on_glued_grains(shared: Path, tmp_path: Path, theta: float, mu: 
                                 sigma_star: float, outcome: str) -> None:
     p = glued_params(SLIDER, theta, mu, sigma_star)
     s, series = glued_run(ENGINE, p, tmp_path)
-    assert s["outcome"] == outcome, s
-    assert s["track_depth_m"] == 0.0  # nothing gives way under it
-    if outcome == "slid":
-        # stopped at the slide criterion, counted across the periodic x boundary (x unwrapped)
-        assert p.l_star <= s["distance_d"] < p.l_star + 2.0
-        assert series.x.iloc[-1] > p.lx and series.time.iloc[-1] < p.max_time_s
-        assert (series.x.diff().dropna() > -0.1 * p.diameter_m).all()  # no jump back by lx
-    else:
-        # the speed criterion ended the run early
-        assert s["distance_d"] < 3.0 and series.time.iloc[-1] < p.max_time_s - p.stop_time_s
+    check_glued(s, series, p, outcome)

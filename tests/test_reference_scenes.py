@@ -12,7 +12,7 @@ import math
 
 import pandas as pd
 import pytest
-from slider_checks import GLUED_CASES, check_series, glued_params, glued_run
+from slider_checks import GLUED_CASES, check_glued, check_series, glued_params, glued_run
 
 from granbench.engines.reference import ENGINE
 from granbench.params import validate
@@ -122,13 +122,4 @@ def test_slider_on_glued_grains(shared, tmp_path, theta, mu, sigma_star, outcome
     s, series = glued_run(ENGINE, p, tmp_path)
     print(f"glued ({theta:g} deg, mu {mu:g}): {s['outcome']} after {s['distance_d']:.2f} d "
           f"in {series.time.iloc[-1]:.3f} s")
-    assert s["outcome"] == outcome, s
-    assert s["track_depth_m"] == 0.0  # nothing gives way under it
-    if outcome == "slid":
-        # stopped at the slide criterion, counted across the periodic x boundary (x unwrapped)
-        assert p.l_star <= s["distance_d"] < p.l_star + 2.0
-        assert series.x.iloc[-1] > p.lx and series.time.iloc[-1] < p.max_time_s
-        assert (series.x.diff().dropna() > -0.1 * p.diameter_m).all()  # no jump back by lx
-    else:
-        # on glued grains nothing jitters: the speed criterion ends the run early
-        assert s["distance_d"] < 3.0 and series.time.iloc[-1] < p.max_time_s - p.stop_time_s
+    check_glued(s, series, p, outcome)

@@ -40,7 +40,13 @@ from granbench.errors import InputError
 from granbench.params import fields_of, param
 from granbench.scenes.bed import BedParams
 from granbench.scenes.grains import GRAVITY
-from granbench.scenes.slider import SliderParams, slider_spheres, sole_count, sole_pitch_min
+from granbench.scenes.slider import (
+    SliderParams,
+    plate_start,
+    slider_spheres,
+    sole_count,
+    sole_pitch_min,
+)
 
 # the series every engine returns (YADE's is converted from its one-particle table)
 SERIES = ("time", "x", "y", "z", "vx", "vy", "vz", "fx_drive", "fz_contact")
@@ -127,14 +133,7 @@ class DragParams(BedParams):
 def drag_context(p: DragParams, bed: pd.DataFrame, surface_z: float) -> dict[str, Any]:
     """The engine-contract context of case `drag` (docs/engine-contract.md)."""
     d = p.diameter_m
-    plate = slider_spheres(p)  # type: ignore[arg-type]  (it reads side_m and diameter_m)
-    r_s = float(plate.radius.iloc[0])
-    # start above the highest grain under the footprint, a quarter of the box from x = 0
-    x0, y0 = 0.25 * p.lx, 0.5 * p.ly
-    half = p.side_m / 2 + r_s
-    under = bed[(abs(bed.x - x0) < half) & (abs(bed.y - y0) < half)]
-    top = float((under.z + under.radius).max()) if len(under) else surface_z
-    z0 = top + p.gap_d * d + r_s
+    plate, r_s, x0, y0, z0 = plate_start(p, bed, surface_z)
     m_g = contact.sphere_mass(d / 2, p.density_kg_m3)
     lz = float((bed.z + bed.radius).max()) + 6 * d
     walls = p.lateral == "walls"

@@ -115,16 +115,23 @@ def slider_spheres(p: SliderParams) -> pd.DataFrame:
     return pd.DataFrame({"x": x, "y": y, "z": 0.0, "radius": r})
 
 
-def slider_context(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> dict[str, Any]:
-    d = p.diameter_m
+def plate_start(p: Any, bed: pd.DataFrame, surface_z: float
+                ) -> tuple[pd.DataFrame, float, float, float, float]:
+    """The sole spheres, their radius and the plate's start (x0, y0, z0): a quarter of the box
+    from x = 0, mid-width, `gap_d` d above the highest grain under its footprint. `p` is a
+    SliderParams or any parameters with the same plate fields (the drag scene's)."""
     plate = slider_spheres(p)
     r_s = float(plate.radius.iloc[0])
-    # start above the highest grain under the footprint, a quarter of the box from the top
     x0, y0 = 0.25 * p.lx, 0.5 * p.ly
     half = p.side_m / 2 + r_s
     under = bed[(abs(bed.x - x0) < half) & (abs(bed.y - y0) < half)]
     top = float((under.z + under.radius).max()) if len(under) else surface_z
-    z0 = top + p.gap_d * d + r_s
+    return plate, r_s, x0, y0, top + p.gap_d * p.diameter_m + r_s
+
+
+def slider_context(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> dict[str, Any]:
+    d = p.diameter_m
+    plate, r_s, x0, y0, z0 = plate_start(p, bed, surface_z)
     m_g = contact.sphere_mass(d / 2, p.density_kg_m3)
     lz = float((bed.z + bed.radius).max()) + 6 * d
     walls = p.lateral == "walls"
