@@ -22,11 +22,11 @@ import numpy as np
 import pandas as pd
 
 from granbench.errors import InputError
-from granbench.reference import cases, inputs, scenes
+from granbench.reference import cases, scenes
 from granbench.reference.output import DRAG_SERIES as SERIES
 from granbench.reference.rigid import RigidBody
 from granbench.reference.simulation import Outcome, Simulation
-from granbench.reference.slider import footprint_top, with_plate
+from granbench.reference.slider import footprint_top, read_plate, with_plate
 
 REQUIRED = ("n_grains", "slider_file", "slider_mass", "slider_friction", "slider_x0",
             "slider_y0", "slider_z0", "relax_steps", "settle_steps", "drag_steps",
@@ -75,16 +75,9 @@ def run_drag(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd
         raise InputError("drive_speed", f"{speed!r} is not allowed; allowed: > 0 m/s")
     setup = scenes.build(ctx, deck_dir, cases.tilted_gravity(float(ctx["gravity"]), 0.0),
                          natoms_key="n_grains")
-    plate = inputs.read_slider(inputs.grains_path(ctx, deck_dir, "slider_file"))
-    mass = float(ctx["slider_mass"])
-    if not mass > 0.0:
-        raise InputError("slider_mass", f"{mass!r} is not allowed; allowed: > 0 kg")
+    plate, mass, (x0, y0, z0), (hx, hy) = read_plate(ctx, deck_dir)
     bed, every = setup.sim, setup.check_every
     n = bed.p.n
-    x0, y0, z0 = (float(ctx[f"slider_{c}0"]) for c in "xyz")
-    r_max = float(plate["radius"].max())
-    hx = 0.5 * float(np.ptp(plate["x"])) + r_max
-    hy = 0.5 * float(np.ptp(plate["y"])) + r_max
     relax, settle = int(ctx["relax_steps"]), int(ctx["settle_steps"])
     drag_steps, sample = int(ctx["drag_steps"]), max(1, int(ctx["sample_every"]))
     distance = float(ctx["drag_distance"])

@@ -90,11 +90,11 @@ def _relax(sim: Simulation, steps: int, every: int) -> str:
     return ""
 
 
-def run_slider(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd.DataFrame]]:
-    cases.require(ctx, REQUIRED)
-    setup = scenes.build(ctx, deck_dir, cases.tilted_gravity(float(ctx["gravity"]),
-                                                             float(ctx["theta_deg"])),
-                         natoms_key="n_grains")
+def read_plate(ctx: dict[str, Any], deck_dir: Path
+               ) -> tuple[dict[str, np.ndarray], float, tuple[float, float, float],
+                          tuple[float, float]]:
+    """The plate table, its mass, its start (slider_x0/y0/z0) and the half extents of its
+    footprint (the slider and drag decks share these keys)."""
     plate = inputs.read_slider(inputs.grains_path(ctx, deck_dir, "slider_file"))
     if "n_slider" in ctx and int(ctx["n_slider"]) != plate["radius"].size:
         raise InputError("n_slider", f"{ctx['n_slider']!r} does not match the slider table "
@@ -102,12 +102,20 @@ def run_slider(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, 
     mass = float(ctx["slider_mass"])
     if not mass > 0.0:
         raise InputError("slider_mass", f"{mass!r} is not allowed; allowed: > 0 kg")
+    start = tuple(float(ctx[f"slider_{c}0"]) for c in "xyz")
+    r_max = float(plate["radius"].max())
+    half = (0.5 * float(np.ptp(plate["x"])) + r_max, 0.5 * float(np.ptp(plate["y"])) + r_max)
+    return plate, mass, start, half  # type: ignore[return-value]
+
+
+def run_slider(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd.DataFrame]]:
+    cases.require(ctx, REQUIRED)
+    setup = scenes.build(ctx, deck_dir, cases.tilted_gravity(float(ctx["gravity"]),
+                                                             float(ctx["theta_deg"])),
+                         natoms_key="n_grains")
+    plate, mass, (x0, y0, z0), (hx, hy) = read_plate(ctx, deck_dir)
     bed, every = setup.sim, setup.check_every
     n = bed.p.n
-    x0, y0, z0 = (float(ctx[f"slider_{c}0"]) for c in "xyz")
-    r_max = float(plate["radius"].max())
-    hx = 0.5 * float(np.ptp(plate["x"])) + r_max
-    hy = 0.5 * float(np.ptp(plate["y"])) + r_max
     relax_steps = int(ctx["relax_steps"])
     empty = {"series": pd.DataFrame(columns=list(SERIES))}
 

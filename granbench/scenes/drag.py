@@ -41,6 +41,7 @@ from granbench.params import fields_of, param
 from granbench.scenes.bed import BedParams
 from granbench.scenes.grains import GRAVITY
 from granbench.scenes.slider import (
+    PlateSize,
     SliderParams,
     plate_start,
     slider_spheres,
@@ -59,7 +60,7 @@ def _slider_field(name: str) -> Any:
 
 
 @dataclass(frozen=True)
-class DragParams(BedParams):
+class DragParams(BedParams, PlateSize):
     # the slider scene's box: a Sigma* = 30 plate (5.5 d wide) must fit with room to travel
     length_d: float = param(30.0, "box length L/d (drag direction, x)", lo=4.0, hi=2000.0)
     width_d: float = param(12.0, "box width W/d (y)", lo=4.0, hi=2000.0)
@@ -82,15 +83,6 @@ class DragParams(BedParams):
                             hi=10.0)
     gap_d: float = _slider_field("gap_d")
     max_time_s: float = param(60.0, "longest drag time", unit="s", lo=1e-3, hi=1e4)
-
-    @property
-    def side_m(self) -> float:
-        return math.sqrt(self.sigma_star) * self.diameter_m
-
-    @property
-    def mass_kg(self) -> float:
-        """M = P* rho d Sigma (from P = M g / Sigma = P* rho g d)."""
-        return self.p_star * self.density_kg_m3 * self.diameter_m * self.side_m**2
 
     @property
     def speed_m_s(self) -> float:

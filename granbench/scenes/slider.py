@@ -35,8 +35,27 @@ from granbench.scenes.bed import BedParams
 from granbench.scenes.grains import GRAVITY
 
 
+class PlateSize:
+    """The plate's side and mass from Sigma* and P* (for SliderParams and the drag scene's
+    parameters, which carry the same fields)."""
+
+    sigma_star: float
+    p_star: float
+    diameter_m: float
+    density_kg_m3: float
+
+    @property
+    def side_m(self) -> float:
+        return math.sqrt(self.sigma_star) * self.diameter_m
+
+    @property
+    def mass_kg(self) -> float:
+        """M = P* rho d Sigma (from P = M g / Sigma = P* rho g d)."""
+        return self.p_star * self.density_kg_m3 * self.diameter_m * self.side_m**2
+
+
 @dataclass(frozen=True)
-class SliderParams(BedParams):
+class SliderParams(BedParams, PlateSize):
     # a bigger box than the bed default: the paper's Sigma* = 30 plate (5.5 d wide) must fit
     length_d: float = param(30.0, "box length L/d (down-slope, x)", lo=4.0, hi=2000.0)
     width_d: float = param(12.0, "box width W/d (y)", lo=4.0, hi=2000.0)
@@ -64,15 +83,6 @@ class SliderParams(BedParams):
     @property
     def theta_deg(self) -> float:
         return self.theta_a_deg - self.delta_theta_deg
-
-    @property
-    def side_m(self) -> float:
-        return math.sqrt(self.sigma_star) * self.diameter_m
-
-    @property
-    def mass_kg(self) -> float:
-        """M = P* rho d Sigma (from P = M g / Sigma = P* rho g d)."""
-        return self.p_star * self.density_kg_m3 * self.diameter_m * self.side_m**2
 
     def check(self) -> None:
         super().check()
