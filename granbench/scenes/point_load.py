@@ -48,7 +48,7 @@ from granbench.pipeline import run_case
 from granbench.runner import RunResult, RunStatus
 from granbench.scenes import packing
 from granbench.scenes.grains import GRAVITY, GrainParams
-from granbench.scenes.run import SceneResult, cache_dir
+from granbench.scenes.run import SceneResult, cache_dir, publish_csv
 
 SERIES = ("time", "load", "slope_deg", "ke")
 
@@ -263,10 +263,7 @@ def prepare_layer(engine: Engine, p: PointLoadParams, outdir: Path, timeout_s: f
         return SceneResult("point_bed", run)
     bed = tables["grains"].assign(y=0.0, frozen=False)[["id", "x", "y", "z", "radius",
                                                         "frozen"]]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    bed.to_csv(tmp, index=False)
-    tmp.replace(path)  # atomic: a half-written layer never looks prepared
+    publish_csv(bed, path)
     return SceneResult("point_bed", run, {"reused": False}, {"bed": bed, **tables})
 
 

@@ -52,6 +52,16 @@ def _bed_only(p: bed_scene.BedParams) -> bed_scene.BedParams:
     return bed_scene.BedParams(**{n: getattr(p, n) for n in names})
 
 
+def publish_csv(table: pd.DataFrame, path: Path) -> None:
+    """Write a prepared bed or layer atomically: a half-written one never looks prepared. The
+    temporary file has a name of its own per process and thread, so that two workers preparing
+    the same bed at once never share it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp{os.getpid()}-{threading.get_ident()}")
+    table.to_csv(tmp, index=False)
+    tmp.replace(path)
+
+
 def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s: float
                 ) -> SceneResult:
     """Run the bed scene (or load it from the cache) and return the prepared bed."""
@@ -82,11 +92,7 @@ def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s:
         bed = relaxed["grains"].merge(bed[["id", "frozen"]], on="id")
         tables = {**tables, "relax_series": relaxed["series"]}
     info = bed_scene.measure_bed(p, bed)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # a name of its own: two workers preparing the same bed must not share a temporary file
-    tmp = path.with_suffix(f".tmp{os.getpid()}-{threading.get_ident()}")
-    bed.to_csv(tmp, index=False)
-    tmp.replace(path)  # atomic: a half-written bed never looks prepared
+    publish_csv(bed, path)
     return SceneResult("bed", run, {**info, "reused": False}, {"bed": bed, **tables})
 
 
