@@ -2,6 +2,10 @@
 outcome: bed reuse vs re-pouring, early stop vs fixed duration, deep grains frozen vs mobile.
 
     python bench/scene_bench.py [--engines liggghts,reference,yade] [--seeds 3] [--quick]
+    python bench/scene_bench.py --scenes drag,point-load [--engines ...] --out FILE
+
+The second form times one run of each named scene per engine at the default parameters (drag:
+bed, then the drag at the default P*; point-load: the 2D layer, then the load stage on it).
 
 Writes bench/results/scenes.json (bench/results/scenes_quick.json with --quick, small beds).
 Each comparison runs side by side in this one process, so the ratios are measured under the
@@ -135,6 +139,41 @@ def bench_engine(name: str, base: dict[str, Any], seeds: int, work: Path,
     return out
 
 
+def bench_scenes(name: str, scenes: list[str], base: dict[str, Any], work: Path,
+                 write) -> dict[str, Any]:
+    """One timed run per scene at `base` (default sizes): wall time and the outcome."""
+    from granbench.scenes.drag import DragParams
+    from granbench.scenes.point_load import PointLoadParams, prepare_layer, run_point_load
+
+    engine = get_engine(name)
+    out: dict[str, Any] = {"engine": name, "version": engine.find().version}
+    os.environ["GRANBENCH_CACHE"] = str(work / name / "cache")
+    for scene in scenes:
+        if scene == "drag":
+            p = DragParams(**base)
+            bed, t_bed = timed(prepare_bed, engine, p, work / name / "drag-bed", 36000.0)
+            check(bed, "drag bed")
+            r, t = timed(run_scene, "drag", engine, p, work / name / "drag", 36000.0)
+            check(r, "drag")
+            out["drag"] = {"n_grains": int(bed.summary["n_grains"]), "bed_s": t_bed,
+                           "drag_s": t, "p_star": p.p_star,
+                           **{k: v for k, v in r.summary.items()
+                              if isinstance(v, (int, float, str, bool))}}
+        elif scene == "point-load":
+            p = PointLoadParams()
+            layer, t_layer = timed(prepare_layer, engine, p, work / name / "layer", 36000.0)
+            check(layer, "point-load layer")
+            r, t = timed(run_point_load, engine, p, work / name / "point-load", 36000.0)
+            check(r, "point-load")
+            out["point_load"] = {"n_disks": p.n_disks, "layer_s": t_layer, "load_s": t,
+                                 **{k: v for k, v in r.summary.items()
+                                    if isinstance(v, (int, float, str, bool))}}
+        else:
+            raise SystemExit(f"--scenes: unknown scene {scene!r}; allowed: drag, point-load")
+        write(out)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--engines", default="liggghts,reference,yade")
@@ -142,8 +181,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="small beds (minutes, not hours)")
     ap.add_argument("--timing-only", action="store_true",
                     help="one run per scene (bed, tilt, slider): wall times, no comparisons")
+    ap.add_argument("--scenes", default="",
+                    help="time one run of each of these scenes (drag, point-load) instead")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
+    if args.scenes:
+        return main_scenes(args)
     base = dict(QUICK) if args.quick else {}
     out = args.out or ROOT / "bench" / "results" / (
         "scenes_quick.json" if args.quick else "scenes.json")
@@ -160,6 +203,28 @@ def main(argv: list[str] | None = None) -> int:
             out.write_text(json.dumps(doc, indent=1))
     doc["load_after"] = os.getloadavg()
     out.write_text(json.dumps(doc, indent=1))
+    print(f"-> {out}")
+    return 0
+
+
+def main_scenes(args: argparse.Namespace) -> int:
+    out = args.out or ROOT / "bench" / "results" / "scenes_default_extra.json"
+    doc: dict[str, Any] = {"sizes": "default", "scenes": args.scenes,
+                           "load_before": os.getloadavg(), "engines": {}}
+    if out.exists():  # keep what earlier invocations measured for other engines
+        doc["engines"] = json.loads(out.read_text()).get("engines", {})
+
+    def write(partial: dict[str, Any]) -> None:
+        doc["engines"][partial["engine"]] = {**doc["engines"].get(partial["engine"], {}),
+                                             **partial}
+        doc["load_now"] = os.getloadavg()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(doc, indent=1))
+        print(json.dumps(partial, indent=1), flush=True)
+
+    with tempfile.TemporaryDirectory(prefix="granbench-scenes-") as tmp:
+        for name in args.engines.split(","):
+            bench_scenes(name, args.scenes.split(","), {}, Path(tmp), write)
     print(f"-> {out}")
     return 0
 

@@ -7,6 +7,7 @@ is not a number, a bool or a plain identifier-like word. Floats are written with
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from pathlib import Path
@@ -34,9 +35,12 @@ def _finalize(value: Any) -> Any:
     raise InputError("template", f"refusing to write {value!r} into a deck (not a number or word)")
 
 
-def environment() -> jinja2.Environment:
+@functools.cache
+def _environment(root: str) -> jinja2.Environment:
+    # one environment per template root: Jinja caches compiled templates in it (and recompiles
+    # a template whose file changed), so a study does not recompile every deck for every run
     return jinja2.Environment(
-        loader=jinja2.FileSystemLoader(str(templates_dir())),
+        loader=jinja2.FileSystemLoader(root),
         undefined=jinja2.StrictUndefined,
         finalize=_finalize,
         keep_trailing_newline=True,
@@ -44,6 +48,10 @@ def environment() -> jinja2.Environment:
         lstrip_blocks=True,
         autoescape=False,
     )
+
+
+def environment() -> jinja2.Environment:
+    return _environment(str(templates_dir()))
 
 
 def render_template(name: str, context: dict[str, Any]) -> str:

@@ -69,14 +69,15 @@ def _frames(lines: Iterator[str], entries: str, source: str) -> Iterator[Frame]:
             box = [tuple(float(v) for v in row.split()[:2]) for row in body]  # type: ignore[misc]
         elif head.startswith(entries):
             columns = head[len(entries):].split()
-            rows = [r.split() for r in body]
-            complete = (step is not None and count is not None and len(rows) == count
-                        and all(len(r) == len(columns) for r in rows))
+            # one split of the whole section: a row cut short leaves the count wrong
+            values = " ".join(body).split()
+            complete = (step is not None and count is not None and len(body) == count
+                        and len(values) == count * len(columns))
             if not complete:
-                warnings.warn(f"{source}: frame at step {step} is truncated ({len(rows)} of "
+                warnings.warn(f"{source}: frame at step {step} is truncated ({len(body)} of "
                               f"{count} rows complete); skipped", TruncatedFrame, stacklevel=3)
             else:
-                data = np.array(rows, dtype=float).reshape(len(rows), len(columns))
+                data = np.array(values, dtype=float).reshape(len(body), len(columns))
                 yield Frame(step, columns, data, box)  # type: ignore[arg-type]
             step = count = None
     if step is not None:
@@ -95,23 +96,45 @@ def frames_from_text(text: str, source: str = "<text>") -> Iterator[Frame]:
     return _frames(io.StringIO(text), "ATOMS", source)
 
 
-def frame_table(frame: Frame) -> pd.DataFrame:
-    """One frame as a DataFrame with contract column names and a `step` column."""
-    names = [ATOM_COLUMNS.get(c, c) for c in frame.columns]
-    df = pd.DataFrame(frame.data, columns=names)
+def _table(columns: list[str], data: np.ndarray, steps: np.ndarray) -> pd.DataFrame:
+    names = [ATOM_COLUMNS.get(c, c) for c in columns]
+    df = pd.DataFrame(data, columns=names)
     for c in INT_COLUMNS:
         if c in df:
             df[c] = df[c].astype(np.int64)
-    df.insert(0, "step", np.int64(frame.step))
+    df.insert(0, "step", steps.astype(np.int64))
     return df
 
 
+def frame_table(frame: Frame) -> pd.DataFrame:
+    """One frame as a DataFrame with contract column names and a `step` column."""
+    return _table(frame.columns, frame.data, np.full(len(frame.data), frame.step))
+
+
 def frames_table(frames: Iterator[Frame]) -> pd.DataFrame:
-    """All frames in one table (columns may differ between frames; missing values are NaN)."""
-    tables = [frame_table(f) for f in frames]
+    """All frames in one table (columns may differ between frames; missing values are NaN).
+
+    Consecutive frames with the same columns are stacked into one array first: one DataFrame
+    per run of frames, not per frame (that was most of the parse time of a short run)."""
+    tables: list[pd.DataFrame] = []
+    columns: list[str] | None = None
+    block: list[Frame] = []
+
+    def flush() -> None:
+        if block:
+            steps = np.concatenate([np.full(len(f.data), f.step) for f in block])
+            tables.append(_table(block[0].columns, np.vstack([f.data for f in block]), steps))
+            block.clear()
+
+    for frame in frames:
+        if frame.columns != columns:
+            flush()
+            columns = frame.columns
+        block.append(frame)
+    flush()
     if not tables:
         return pd.DataFrame(columns=["step"])
-    return pd.concat(tables, ignore_index=True)
+    return pd.concat(tables, ignore_index=True) if len(tables) > 1 else tables[0]
 
 
 def read_dump(path: Path | str) -> pd.DataFrame:
