@@ -219,7 +219,9 @@ def main_scenes(args: argparse.Namespace) -> int:
                                              **partial}
         doc["load_now"] = os.getloadavg()
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(doc, indent=1))
+        tmp = out.with_suffix(".tmp")  # atomic: a reader never sees half a file
+        tmp.write_text(json.dumps(doc, indent=1))
+        tmp.replace(out)
         print(json.dumps(partial, indent=1), flush=True)
 
     with tempfile.TemporaryDirectory(prefix="granbench-scenes-") as tmp:

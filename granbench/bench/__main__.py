@@ -1,4 +1,6 @@
 """python3 -m granbench.bench stability|overhead|accuracy [--quick] [--engine E ...] [--out DIR]
+                             accuracy --scene tilt|point-load|all [--seeds N] [...]
+                             report [--results DIR] [--out DIR]
 
 stability: timestep sweeps of the packed box (hertz, hooke) and of the elastic gas, the
 Young's-modulus sweep of the resting column, the memory scaling and (full configuration only)
@@ -6,12 +8,19 @@ the long gas run, on every installed engine; writes stability.csv / .json / .png
 overhead: granbench's fixed cost per run against the engine's time; writes overhead.json.
 accuracy: the verification impacts swept over dt / t_c, error against wall time; writes
 accuracy.csv / .json / .png.
---quick is the smallest configuration (seconds per engine).
+accuracy --scene: theta_a (tilt) and the point-load threshold P* swept over their numerics
+(time step, tilt / loading rate, Young's modulus, restitution, bed or layer size) against a
+converged reference over seeds; writes scene_accuracy.csv / .json / .png. Default engine:
+LIGGGHTS (else the reference DEM); the full configuration takes about an hour of one core.
+report: one HTML page (index.html) over every result file in --results (default
+bench/results), with a CSV per table and its PNGs, in --out (default <results>/report).
+--quick is the smallest configuration (seconds per engine; --scene: under a minute).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import tempfile
 import time
@@ -19,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import granbench
-from granbench.bench import accuracy, memory, overhead, report, stability
+from granbench.bench import accuracy, memory, overhead, report, scene_accuracy, stability
 from granbench.engines import get_engine
 from granbench.errors import GranbenchError, InputError
 
@@ -32,11 +41,15 @@ DEFAULT_OUT = Path(granbench.__file__).resolve().parent.parent / "bench" / "resu
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python3 -m granbench.bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("command", choices=("stability", "overhead", "accuracy"))
+    ap.add_argument("command", choices=("stability", "overhead", "accuracy", "report"))
     ap.add_argument("--quick", action="store_true", help="smallest configuration")
     ap.add_argument("--engine", action="append", choices=ENGINES,
                     help="engine to run (repeatable; default: every installed one)")
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results directory")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="results directory (report: the report's directory; default "
+                    "<results>/report)")
+    ap.add_argument("--results", type=Path, default=DEFAULT_OUT,
+                    help="report: the results directory to read")
     ap.add_argument("--work", type=Path, default=None,
                     help="run directories (default: a fresh temporary directory)")
     ap.add_argument("--long-steps", type=int, default=LONG_STEPS,
@@ -44,6 +57,10 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--long-engine", action="append", choices=ENGINES,
                     help="engines for the long run (default: all; YADE and the reference "
                     "run at most 10^5 steps)")
+    ap.add_argument("--scene", choices=(*scene_accuracy.SCENES, "all"),
+                    help="accuracy: the scene quantities (theta_a, P*) instead of contacts")
+    ap.add_argument("--seeds", type=int, default=None,
+                    help="accuracy --scene: packings per point (default 6, quick 2)")
     return ap
 
 
@@ -117,6 +134,17 @@ def main(argv: list[str] | None = None) -> int:
         print(msg, flush=True)
 
     try:
+        if args.command == "report":
+            from granbench.bench import html_report
+
+            for path in html_report.build(args.results, args.out or args.results / "report"):
+                log(str(path))
+            return 0
+        args.out = args.out or DEFAULT_OUT
+        if args.scene is not None:
+            if args.command != "accuracy":
+                raise InputError("--scene", "only with the accuracy command")
+            return _scene_accuracy(args, size, log)
         engines = _engines(args.engine, log)
         work = args.work or Path(tempfile.mkdtemp(prefix="granbench-bench-"))
         if args.command == "accuracy":
@@ -147,6 +175,29 @@ def main(argv: list[str] | None = None) -> int:
     except GranbenchError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
+
+
+def _scene_accuracy(args: argparse.Namespace, size: str, log) -> int:
+    """Exit 0 when every knob has a reference value (failed runs elsewhere are findings)."""
+    if args.seeds is not None and args.seeds < 1:
+        raise InputError("--seeds", f"{args.seeds}; allowed: >= 1")
+    names = args.engine
+    if not names:  # the fastest engine; the others are 2-5x slower and chosen explicitly
+        names = ["liggghts" if get_engine("liggghts").find() else "reference"]
+    engines = _engines(names, log)
+    scenes = list(scene_accuracy.SCENES) if args.scene == "all" else [args.scene]
+    work = args.work or Path(tempfile.mkdtemp(prefix="granbench-scene-acc-"))
+    doc = scene_accuracy.sweep(engines, size, scenes, work, log, seeds=args.seeds,
+                               checkpoint=lambda d: scene_accuracy.write(args.out, d))
+    for path in scene_accuracy.write(args.out, doc):
+        log(str(path))
+    for s in doc["summary"]:
+        log(f"{s['scene']} {s['engine']} {s['knob']}: reference {s['reference']:g} -> "
+            f"{s['reference_value']:.4g} +- {s['reference_sem']:.2g}; cheapest good "
+            f"{s['cheapest_value']} ({s['rule']}), default {s['default']:g} costs "
+            f"{s['default_cost_ratio']:.2f}x, meets target: {s['meets_target']}")
+    log(f"{doc['n_runs']} runs, {doc['n_failed']} failed, {doc['wall_s']:.0f} s")
+    return 0 if all(math.isfinite(s["reference_value"]) for s in doc["summary"]) else 1
 
 
 if __name__ == "__main__":

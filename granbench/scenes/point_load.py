@@ -268,11 +268,15 @@ def prepare_layer(engine: Engine, p: PointLoadParams, outdir: Path, timeout_s: f
 
 
 def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
-                   timeout_s: float = 3600.0) -> SceneResult:
-    """Prepared layer -> surface and load grains -> tilted, loaded run -> threshold, P*."""
+                   timeout_s: float = 3600.0, prepared: SceneResult | None = None
+                   ) -> SceneResult:
+    """Prepared layer -> surface and load grains -> tilted, loaded run -> threshold, P*.
+    `prepared`: a layer from prepare_layer to load instead of the one p's own layer fields
+    give (the same packing under another time step or loading rate)."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    prepared = prepare_layer(engine, p, outdir, timeout_s)
+    if prepared is None:
+        prepared = prepare_layer(engine, p, outdir, timeout_s)
     if not prepared.run.ok:
         return prepared
     bed = prepared.tables["bed"]

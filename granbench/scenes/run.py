@@ -96,14 +96,18 @@ def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s:
     return SceneResult("bed", run, {**info, "reused": False}, {"bed": bed, **tables})
 
 
-def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float = 3600.0
-              ) -> SceneResult:
+def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float = 3600.0,
+              prepared: SceneResult | None = None) -> SceneResult:
+    """`prepared`: a bed (prepare_bed) or, for point-load, a layer (prepare_layer) to start
+    from instead of the one p's own bed parameters give, so that a knob of the later stage
+    (its time step, the tilt or loading rate) can be varied on the same packing."""
     outdir.mkdir(parents=True, exist_ok=True)
     if scene == "point-load":  # a 2D layer of its own, not a prepared 3D bed
         from granbench.scenes.point_load import run_point_load
 
-        return run_point_load(engine, p, outdir, timeout_s)
-    prepared = prepare_bed(engine, p, outdir, timeout_s)
+        return run_point_load(engine, p, outdir, timeout_s, prepared=prepared)
+    if prepared is None:
+        prepared = prepare_bed(engine, p, outdir, timeout_s)
     if scene == "bed" or not prepared.run.ok:
         return prepared
     bed = prepared.tables["bed"]
