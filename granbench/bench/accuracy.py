@@ -62,12 +62,23 @@ def run_point(engine: Engine, item: suite.Item, fraction: float, work: Path
     return row
 
 
+# Wall times closer than this (relative) are one cost: at these sizes a run's wall time is the
+# engine's launch, which scatters by +-15 % between runs on this shared machine; without the
+# band that noise would pick the "cheapest" step at random.
+WALL_TIE = 0.2
+
+
+def _cheaper(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    return a["wall_s"] * (1.0 + WALL_TIE) < b["wall_s"]
+
+
 def pareto(rows: list[dict[str, Any]]) -> list[float]:
-    """Fractions on the Pareto front of (wall time, error): none both cheaper and better."""
+    """Fractions on the Pareto front of (wall time, error): none both cheaper (beyond the
+    noise band WALL_TIE) and better."""
     ok = [r for r in rows if r["error"] == r["error"]]
     front = []
     for r in ok:
-        if not any(o["wall_s"] < r["wall_s"] and o["error"] < r["error"] for o in ok):
+        if not any(_cheaper(o, r) and o["error"] < r["error"] for o in ok):
             front.append(r["fraction"])
     return sorted(front)
 
@@ -78,7 +89,11 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for engine, item in keys:
         group = [r for r in rows if (r["engine"], r["item"]) == (engine, item)]
         good = [r for r in group if r["error"] == r["error"] and r["error"] <= TARGET]
-        cheapest = min(good, key=lambda r: r["wall_s"]) if good else None
+        cheapest = None
+        if good:  # the least wall time; within its noise band, the coarsest step
+            least = min(r["wall_s"] for r in good)
+            tied = [r for r in good if r["wall_s"] <= least * (1.0 + WALL_TIE)]
+            cheapest = max(tied, key=lambda r: r["fraction"])
         out.append({"engine": engine, "item": item, "pareto_fractions": pareto(group),
                     "cheapest_1pct_fraction": cheapest["fraction"] if cheapest else None,
                     "cheapest_1pct_wall_s": cheapest["wall_s"] if cheapest else None,
