@@ -1,9 +1,9 @@
-# granbench: make setup | demo | paper | compare | test | verify | bench | lint
+# granbench: make setup | demo | paper | compare | test | verify | bench | bench-all | lint
 PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade
 
-.PHONY: setup engines install test unit verify lint bench demo paper compare clean
+.PHONY: setup engines install test unit verify lint bench bench-all demo paper compare clean
 
 setup: engines install
 
@@ -48,9 +48,23 @@ unit:
 verify:
 	$(PYTHON) -m granbench verify --json results/verify.json
 
-# Speed of the reference DEM against LIGGGHTS, side by side (writes bench/results/).
+# Benchmarks (write bench/results/, then bench/results/report/index.html). `bench` is the
+# short set (about 15 min: reference DEM vs LIGGGHTS speed, wrapper overhead, contact-level
+# accuracy); `bench-all` adds what takes hours (stability, scene accuracy, scene wall times and
+# skips, the naive slider point).
 bench:
 	$(PYTHON) bench/reference_bench.py
+	$(PYTHON) -m granbench bench overhead
+	$(PYTHON) -m granbench bench accuracy
+	$(PYTHON) -m granbench bench report
+
+bench-all: bench
+	$(PYTHON) -m granbench bench stability
+	$(PYTHON) -m granbench bench accuracy --scene all
+	$(PYTHON) bench/scene_bench.py
+	$(PYTHON) bench/naive_slider.py
+	$(PYTHON) bench/skips_bench.py
+	$(PYTHON) -m granbench bench report
 
 lint:
 	$(PYTHON) -m ruff check granbench tests

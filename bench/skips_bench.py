@@ -84,32 +84,36 @@ def loop_time(log: Path) -> tuple[float, int]:
     return total, steps
 
 
-def thermo_part(engine, base: TiltParams, work: Path) -> dict[str, Any]:
+def thermo_part(engine, base: TiltParams, work: Path, repeats: int = 5) -> dict[str, Any]:
     r = run_scene("tilt", engine, base, work / "as-rendered", 7200.0)
     if not r.run.ok:
         raise RuntimeError(f"tilt: {r.run.status.value} {r.run.message}")
     src = work / "as-rendered" / "tilt"
-    out: dict[str, Any] = {}
-    for label, every in (("as_rendered", None), ("thermo_10", 10)):
-        d = work / label
-        shutil.copytree(src, d)
-        for name in ("log.lammps", "series.txt", "stdout.txt", "stderr.txt"):
-            (d / name).unlink(missing_ok=True)
-        deck = d / "deck.in"
-        if every:
-            text, n = re.subn(r"^thermo +\d+$", f"thermo          {every}", deck.read_text(),
-                              flags=re.M)
-            if n == 0:
-                raise RuntimeError(f"{deck}: no thermo line")
-            deck.write_text(text)
-        t0 = time.perf_counter()
-        outcome = engine.launch(engine.find(), deck, 7200.0)
-        wall = time.perf_counter() - t0
-        status, message, _ = engine.classify(outcome)
-        loop, steps = loop_time(d / "log.lammps")
-        out[label] = {"status": status.value, "wall_s": wall, "loop_s": loop, "steps": steps,
-                      "log_bytes": (d / "log.lammps").stat().st_size}
-    out["slowdown"] = out["thermo_10"]["wall_s"] / out["as_rendered"]["wall_s"]
+    out: dict[str, Any] = {"as_rendered": [], "thermo_10": []}
+    for k in range(repeats):  # alternating, so that a change of load hits both alike
+        for label, every in (("as_rendered", None), ("thermo_10", 10)):
+            d = work / f"{label}-{k}"
+            shutil.copytree(src, d)
+            for name in ("log.lammps", "series.txt", "stdout.txt", "stderr.txt"):
+                (d / name).unlink(missing_ok=True)
+            deck = d / "deck.in"
+            if every:
+                text, n = re.subn(r"^thermo +\d+$", f"thermo          {every}",
+                                  deck.read_text(), flags=re.M)
+                if n == 0:
+                    raise RuntimeError(f"{deck}: no thermo line")
+                deck.write_text(text)
+            t0 = time.perf_counter()
+            outcome = engine.launch(engine.find(), deck, 7200.0)
+            wall = time.perf_counter() - t0
+            status, _, _ = engine.classify(outcome)
+            loop, steps = loop_time(d / "log.lammps")
+            out[label].append({"status": status.value, "wall_s": wall, "loop_s": loop,
+                               "steps": steps, "log_bytes": (d / "log.lammps").stat().st_size})
+    ratios = sorted(b["wall_s"] / a["wall_s"]
+                    for a, b in zip(out["as_rendered"], out["thermo_10"], strict=True))
+    out["slowdowns"] = ratios
+    out["slowdown_median"] = ratios[len(ratios) // 2]
     return out
 
 

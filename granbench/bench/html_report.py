@@ -287,6 +287,16 @@ def scene_times_section(p: Page, headline: list[dict[str, Any]]) -> str:
                 loads.setdefault(lb, name)
     if rows:
         body.append(p.csv("scene_times.csv", pd.DataFrame(rows)))
+    name, command = "skips.json", "python bench/skips_bench.py"
+    doc = p.doc(name, command)
+    if doc is None:
+        body.append(p.missing(name, command))
+    else:
+        with reading(p.results / name):
+            skips = tabs.skips_headline(doc, name)
+            headline += skips
+            body.append(f"<h3>{esc(name)}: the other skips</h3>" + p.source(name, command)
+                        + (table(pd.DataFrame(skips)) if skips else ""))
     return "".join(body)
 
 

@@ -352,3 +352,31 @@ def naive_headline(nvo: dict[str, Any], engine: str, file: str) -> list[dict[str
                                 f"naive {_fmt(cpu.get('naive_s'), '.1f')} s, optimised "
                                 f"{_fmt(cpu.get('optimised_s'), '.1f')} s", where))
     return out
+
+
+# --- skips.json (bench/skips_bench.py) -----------------------------------------------------
+
+def skips_headline(doc: dict[str, Any], file: str) -> list[dict[str, Any]]:
+    """Periodic sides vs walls (theta_a and time), thermo output once per check vs every 10
+    steps, MPI ranks 2 vs 1 per bed size."""
+    out = []
+    engine = str(doc.get("engine", ""))
+    if lat := doc.get("lateral"):
+        change, se = lat["theta_a_change_deg"]
+        out.append(headline_row(
+            "skip: periodic sides instead of walls", engine,
+            f"{doc.get('seeds')} packings, bed {doc.get('small_bed', {}).get('width_d')} d wide",
+            lat["speedup"], "x", "", "NOT equal" if lat.get("significant") else "equal",
+            f"theta_a change {change:+.2f} +- {se:.2f} deg (walls {lat['walls']['mean_sem'][0]:.2f}"
+            f", periodic {lat['periodic']['mean_sem'][0]:.2f})", file))
+    if th := doc.get("thermo"):
+        value = th.get("slowdown_median", th.get("slowdown"))
+        ratios = ", ".join(f"{r:.2f}" for r in th.get("slowdowns", []))
+        out.append(headline_row("skip: thermo once per check instead of every 10 steps", engine,
+                                "one tilt deck", value, "x", "", "equal (same deck)",
+                                f"runs: {ratios}" if ratios else "", file))
+    for row in (doc.get("mpi") or {}).get("rows", []):
+        out.append(headline_row("MPI: 2 ranks / 1 rank, engine steps per second", engine,
+                                f"bed pour, {row['n_grains']} grains", row["speedup_steps_per_s"],
+                                "x", "", "", f"{row['length_d']:g} x {row['width_d']:g} d", file))
+    return out
