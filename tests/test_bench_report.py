@@ -54,7 +54,7 @@ def scene_accuracy_doc() -> dict[str, Any]:
                      0.1, 1.0),
                 knob("tilt", "theta_a_deg", "rate_deg_s", 10, 5,
                      points([40, 20, 10, 5], [4, 8, 16, 32], [0.03, 0.008, 0.002, 0.0]),
-                     20, 2.0, rule="indistinguishable"),
+                     20, 2.0, rule="best_reachable"),
                 knob("point-load", "p_star", "n_disks", 300, 1200,
                      points([150, 300, 1200], [3, 6, 25], [None, 0.05, 0.0]), None, None,
                      paired=False)]}
@@ -158,7 +158,7 @@ def test_scene_accuracy_rows_and_flags(report) -> None:
     failed = [r for r in got if r["knob"] == "n_disks" and float(r["value"]) == 150][0]
     assert failed["n_failed"] == "6" and failed["rel_error"] == ""
     page = (out / "index.html").read_text()
-    assert "indistinguishable" in page and "Per knob value" in page
+    assert "best_reachable" in page and "Per knob value" in page
 
 
 def test_scene_times_name_the_load_and_skip_duplicates(report) -> None:

@@ -97,7 +97,7 @@ def test_paired_reference_failure_drops_that_pair_only() -> None:
     assert s["good_values"] == [0.1] and s["meets_target"]
 
 
-def test_unpaired_errors_and_the_indistinguishable_rule() -> None:
+def test_unpaired_errors_and_the_best_reachable_rule() -> None:
     rows = []
     for seed in range(4):
         rows.append(row(UNPAIRED, 3e7, seed, [29.0, 31.0, 30.0, 30.0][seed], 10.0))
@@ -112,11 +112,12 @@ def test_unpaired_errors_and_the_indistinguishable_rule() -> None:
     m_m, s_m = sa.mean_sem([28.0, 32.0, 30.5, 29.5])
     assert mid["sem"] == pytest.approx(math.hypot(s_r, s_m))
     assert soft["error"] == pytest.approx(35.0 - 30.0)
-    # 1 % of 30 deg is not resolved (2 SE ~ 3 %): the default is good only as
-    # indistinguishable, 1e6 (17 % off) is not good however cheap
+    # 1 % of 30 deg is not resolved (2 SE ~ 3 %): the best bound is the default's own, so it
+    # is good as the best reachable; 1e6 (17 % off, a measured bias) is not good however cheap
     assert mid["resolution"] > sk.TARGET
+    assert s["best_bound"] == pytest.approx(mid["rel_error"] + mid["resolution"])
     assert s["good_values"] == [1e7, 3e7]
-    assert (s["cheapest_value"], s["rule"]) == (1e7, "indistinguishable")
+    assert (s["cheapest_value"], s["rule"]) == (1e7, "best_reachable")
     assert s["pareto_values"] == [1e6, 1e7, 3e7]  # 3e7 ties 1e7 on error: not dominated
     assert s["meets_target"]
 
@@ -217,7 +218,7 @@ def test_quick_scene_accuracy_on_liggghts(tmp_path: Path) -> None:
                     "cheapest_value", "cheapest_wall_s", "default_wall_s",
                     "default_cost_ratio", "meets_target"):
             assert key in s, key
-        assert s["paired"] and s["rule"] in ("1pct", "indistinguishable")
+        assert s["paired"] and s["rule"] in ("1pct", "best_reachable")
         ref = next(p for p in s["points"] if p["value"] == s["reference"])
         assert ref["error"] == 0.0 and ref["resolution"] == 0.0  # exactly, by pairing
         other = next(p for p in s["points"] if p["value"] != s["reference"])
@@ -230,3 +231,21 @@ def test_quick_scene_accuracy_on_liggghts(tmp_path: Path) -> None:
         diff = (q[other["value"]] - q[s["reference"]]).mean()
         assert other["error"] == pytest.approx(diff, abs=1e-12)
         assert other["n_ok"] == sk.QUICK_SEEDS and other["n_failed"] == 0
+
+
+def test_a_cheap_value_hidden_by_its_noise_is_not_good() -> None:
+    # the pattern of the full sweep: 0.1 tracks the reference within a few tenths of a degree
+    # on every packing, 0.2 decorrelates (errors of +-2 deg with a mean near 0): its error is
+    # not resolved, but neither is it shown small, so the cheapest GOOD value is 0.1
+    rows = []
+    for seed, q in enumerate(PACKINGS):
+        rows.append(row(PAIRED, 0.05, seed, q, 4.0))
+        rows.append(row(PAIRED, 0.1, seed, q + [0.4, -0.3, 0.6, 0.1][seed], 2.0))
+        rows.append(row(PAIRED, 0.2, seed, q + [2.0, -2.5, 1.5, -1.0][seed], 1.0))
+    s = summary(rows, PAIRED, default=0.1)
+    coarse, mid = point(s, 0.2), point(s, 0.1)
+    assert coarse["rel_error"] < coarse["resolution"]  # "indistinguishable" from 0 ...
+    assert sa.bound(coarse) > sa.bound(mid)  # ... but shown to stay only under a wider bound
+    assert s["best_bound"] == pytest.approx(sa.bound(mid)) and s["rule"] == "best_reachable"
+    assert s["good_values"] == [0.1, 0.05] and s["cheapest_value"] == 0.1
+    assert s["meets_target"] and s["default_cost_ratio"] == pytest.approx(1.0)

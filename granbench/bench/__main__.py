@@ -59,6 +59,8 @@ def parser() -> argparse.ArgumentParser:
                     "run at most 10^5 steps)")
     ap.add_argument("--scene", choices=(*scene_accuracy.SCENES, "all"),
                     help="accuracy: the scene quantities (theta_a, P*) instead of contacts")
+    ap.add_argument("--knob", action="append", default=None,
+                    help="accuracy --scene: sweep only this knob (repeatable)")
     ap.add_argument("--seeds", type=int, default=None,
                     help="accuracy --scene: packings per point (default 6, quick 2)")
     return ap
@@ -188,7 +190,8 @@ def _scene_accuracy(args: argparse.Namespace, size: str, log) -> int:
     scenes = list(scene_accuracy.SCENES) if args.scene == "all" else [args.scene]
     work = args.work or Path(tempfile.mkdtemp(prefix="granbench-scene-acc-"))
     doc = scene_accuracy.sweep(engines, size, scenes, work, log, seeds=args.seeds,
-                               checkpoint=lambda d: scene_accuracy.write(args.out, d))
+                               checkpoint=lambda d: scene_accuracy.write(args.out, d),
+                               knobs=args.knob)
     for path in scene_accuracy.write(args.out, doc):
         log(str(path))
     for s in doc["summary"]:

@@ -221,8 +221,10 @@ def scene_accuracy_section(p: Page) -> str:
                  f"{esc(tabs._load(doc.get('load_before')))}, after "
                  f"{esc(tabs._load(doc.get('load_after')))}; {esc(cell(doc.get('wall_s')))} s "
                  "in all. Errors are relative to the reference value; resolution: 2 standard "
-                 "errors. Rule 1pct: the cheapest value within 1 %; indistinguishable: 1 % is "
-                 "below the resolution, the cheapest value within it.</p><details><summary>"
+                 "errors; bound: |error| + 2 standard errors. Rule 1pct: the cheapest value "
+                 "shown within 1 %; best_reachable: no value resolves 1 %, the cheapest value "
+                 "shown within the best bound any value reaches (best_bound)."
+                 "</p><details><summary>"
                  "Benchmark set-up</summary><pre>"
                  f"{esc(json.dumps(setup, indent=1))}</pre></details>")
         if not len(knobs):

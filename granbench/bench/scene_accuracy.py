@@ -10,18 +10,21 @@ prepares it anew per value: error = mean q(value) - mean q(reference), standard 
 samples. A run that fails is counted and never used as a value; an ok run without the event
 (no avalanche before theta_max, no destabilization before p_star_max) is counted as `n_nan`.
 
-Per knob: the Pareto front of (wall time, |relative error|); the cheapest GOOD value, one with
-no failed run, no more event-less runs than the reference, and |error| below max(1 %,
-resolution), the resolution being 2 standard errors: below 1 % when 1 % can be resolved ("1pct")
-and otherwise statistically indistinguishable from the reference ("indistinguishable"); and the
-shipped default's cost against that value (meets_target: the default is good and costs at most
-1.5x). Wall time is that of the scene stage (tilt or load run, granbench's render and parse
+Per knob: the Pareto front of (wall time, |relative error|); each value's BOUND, |relative
+error| + 2 standard errors (the error the data show it stays under); the cheapest GOOD value,
+one with no failed run, no more event-less runs than the reference, no measured bias (|error|
+> 2 SE) and a bound within 1 % ("1pct") or, where no value of the knob resolves 1 %, within
+the best bound any value resolves ("best_reachable", stated as best_bound): a value is good
+because the data show it accurate, never because its noise hides its error. Then the shipped
+default's cost against that value (meets_target: the default is good and costs at most 1.5x).
+Wall time is that of the scene stage (tilt or load run, granbench's render and parse
 included); preparing a packing is reported apart (prepare_wall_s), as a study prepares it once
 per packing and reuses it for every run on it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import resource
@@ -41,6 +44,7 @@ from granbench.bench.scene_knobs import (
     specs,
 )
 from granbench.engines.base import Engine
+from granbench.errors import InputError
 from granbench.params import as_dict
 from granbench.runner import RunResult
 from granbench.scenes.point_load import prepare_layer
@@ -220,14 +224,40 @@ def admissible(point: dict[str, Any], ref_point: dict[str, Any]) -> bool:
     return bool(point["n_ok"]) and not point["n_failed"] and point["n_nan"] <= ref_point["n_nan"]
 
 
-def qualifies(point: dict[str, Any], ref_point: dict[str, Any], target: float = TARGET
-              ) -> bool:
-    """Good: admissible, and the error below 1 % or, where 1 % cannot be resolved, below the
-    resolution (2 SE)."""
+def bound(point: dict[str, Any]) -> float:
+    """The error this point is shown to stay under: |relative error| + 2 standard errors."""
+    r, res = point["rel_error"], point["resolution"]
+    return r + res if _finite(r) and _finite(res) else NAN
+
+
+def biased(point: dict[str, Any], target: float = TARGET) -> bool:
+    """An error larger than its own resolution and than the target: a measured change."""
+    r = point["rel_error"]
+    return _finite(r) and r > point["resolution"] and bound(point) > target
+
+
+def best_bound(points: list[dict[str, Any]], ref_point: dict[str, Any], reference: Any
+               ) -> float:
+    """The smallest bound any value other than the reference demonstrates (the reference's
+    is 0 by construction): the best error this sweep can resolve for the knob."""
+    bounds = [bound(p) for p in points if p["value"] != reference
+              and admissible(p, ref_point) and not biased(p) and _finite(bound(p))]
+    return min(bounds) if bounds else NAN
+
+
+def qualifies(point: dict[str, Any], ref_point: dict[str, Any], target: float = TARGET,
+              best: float = NAN) -> bool:
+    """Good: admissible, no measured bias, and shown to stay within 1 % or, where the sweep
+    cannot resolve 1 %, within the best bound it resolves for this knob (`best`). A value is
+    good only when the data show it accurate, never merely because its noise hides its error.
+    The reference itself is good."""
     if not admissible(point, ref_point):
         return False
-    r, res = point["rel_error"], point["resolution"]
-    return _finite(r) and _finite(res) and r < max(target, res)
+    if point is ref_point:
+        return True
+    b = bound(point)
+    limit = max(target, best) if _finite(best) else target
+    return _finite(b) and not biased(point) and b <= limit * (1 + 1e-9)
 
 
 def summarise_knob(rows: list[dict[str, Any]], knob: Knob, default: Any, scene: str,
@@ -241,7 +271,8 @@ def summarise_knob(rows: list[dict[str, Any]], knob: Knob, default: Any, scene: 
     ref_mean, ref_sem = mean_sem(ref_vals)
     ref_point = next((p for p in points if p["value"] == knob.reference), None)
     fair = [p for p in points if ref_point is not None and admissible(p, ref_point)]
-    good = [p for p in fair if qualifies(p, ref_point, target)]
+    best = best_bound(points, ref_point, knob.reference) if ref_point is not None else NAN
+    good = [p for p in fair if qualifies(p, ref_point, target, best)]
     cheapest = min(good, key=lambda p: p["wall_s"]) if good else None
     dflt = next((p for p in points if p["value"] == default), None)
     def cost_ratio(key: str) -> float:
@@ -252,14 +283,15 @@ def summarise_knob(rows: list[dict[str, Any]], knob: Knob, default: Any, scene: 
     ratio = cost_ratio("wall_s")
     default_good = dflt is not None and any(p is dflt for p in good)
     rule = None
-    if cheapest is not None:
-        rule = "1pct" if cheapest["resolution"] <= target else "indistinguishable"
+    if cheapest is not None:  # 1 % shown, or only the best bound this sweep resolves
+        rule = "1pct" if _finite(best) and best <= target else "best_reachable"
     return {"scene": scene, "quantity": quantity, "engine": engine, "knob": knob.name,
             "paired": knob.paired, "default": default, "reference": knob.reference,
             # sensitivity: the reference is the default itself, no converged value
             "kind": "sensitivity" if knob.reference == default else "convergence",
             "reference_value": ref_mean, "reference_sem": ref_sem, "points": points,
             "pareto_values": pareto(fair), "good_values": [p["value"] for p in good],
+            "best_bound": best, "bounds": {str(p["value"]): bound(p) for p in points},
             "rule": rule, "cheapest_value": cheapest["value"] if cheapest else None,
             "cheapest_wall_s": cheapest["wall_s"] if cheapest else None,
             "default_wall_s": dflt["wall_s"] if dflt else None,
@@ -283,10 +315,18 @@ def summarise(rows: list[dict[str, Any]], scene_specs: list[SceneSpec]) -> list[
 
 def sweep(engines: list[Engine], size: str, scenes: list[str], work: Path,
           log: Callable[[str], None], seeds: int | None = None,
-          checkpoint: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+          checkpoint: Callable[[dict[str, Any]], None] | None = None,
+          knobs: list[str] | None = None) -> dict[str, Any]:
     """Every scene on every engine, one engine process at a time; `checkpoint(doc)` after each
-    seed so that a long run leaves its partial results."""
+    seed so that a long run leaves its partial results. `knobs`: only these knobs."""
     scene_specs = specs(size, scenes)
+    if knobs:
+        known = {k.name for s in scene_specs for k in s.knobs}
+        if unknown := sorted(set(knobs) - known):
+            raise InputError("--knob", f"{', '.join(unknown)}; allowed: {', '.join(sorted(known))}")
+        scene_specs = [dataclasses.replace(s, knobs=tuple(k for k in s.knobs if k.name in knobs))
+                       for s in scene_specs]
+        scene_specs = [s for s in scene_specs if s.knobs]
     n_seeds = seeds or (QUICK_SEEDS if size == "quick" else FULL_SEEDS)
     t0 = time.perf_counter()
     doc: dict[str, Any] = {

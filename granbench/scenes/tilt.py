@@ -28,7 +28,9 @@ from granbench.scenes.grains import GRAVITY
 class TiltParams(BedParams):
     theta_start_deg: float = param(15.0, "angle the tilt starts from", unit="deg", lo=0.0,
                                    hi=60.0)
-    rate_deg_s: float = param(10.0, "tilt rate", unit="deg/s", lo=0.01, hi=1000.0)
+    # 20 deg/s: the cheapest rate shown as close to 5 deg/s as any (granbench bench accuracy
+    # --scene tilt: within 7.6 % on 6 packings; 10 deg/s cost 1.9x for no resolved gain)
+    rate_deg_s: float = param(20.0, "tilt rate", unit="deg/s", lo=0.01, hi=1000.0)
     theta_max_deg: float = param(45.0, "give up at this angle", unit="deg", lo=1.0, hi=89.0)
     avalanche_disp_d: float = param(0.5, "avalanche when surface grains moved this far (in d)",
                                     lo=1e-3, hi=100.0)
