@@ -379,56 +379,8 @@ def write(out: Path, doc: dict[str, Any]) -> list[Path]:
     paths = [out / "scene_accuracy.csv", out / "scene_accuracy.json", out / "scene_accuracy.png"]
     pd.DataFrame(doc["rows"]).to_csv(paths[0], index=False)
     write_json(paths[1], {k: v for k, v in doc.items() if k != "rows"})
-    plot(paths[2], doc["summary"])
+    # one figure for the bench and its report (granbench bench report redraws it from JSON)
+    from granbench.bench.report_figures import scene_accuracy_figure
+
+    scene_accuracy_figure(doc, paths[2])
     return paths
-
-
-FLOOR = 1e-4  # a relative error of exactly 0 (the reference itself) is drawn here
-
-
-def plot(path: Path, summary: list[dict[str, Any]]) -> Path:
-    """One panel per (quantity, engine): relative error vs wall time per run, one curve per
-    knob, error bars = SE, Pareto front starred, default boxed, the 1 % line."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    panels = list(dict.fromkeys((s["scene"], s["quantity"], s["engine"]) for s in summary))
-    fig, axes = plt.subplots(1, max(1, len(panels)), figsize=(6.5 * max(1, len(panels)), 5),
-                             dpi=110, squeeze=False)
-    for ax, (scene, quantity, engine) in zip(axes[0], panels, strict=False):
-        for s in (s for s in summary if (s["scene"], s["quantity"], s["engine"])
-                  == (scene, quantity, engine)):
-            pts = sorted((p for p in s["points"] if _finite(p["wall_s"])
-                          and _finite(p["rel_error"])), key=lambda p: p["wall_s"])
-            if not pts:
-                continue
-            x = [p["wall_s"] for p in pts]
-            y = [max(p["rel_error"], FLOOR) for p in pts]
-            se = [p["rel_sem"] if _finite(p["rel_sem"]) else 0.0 for p in pts]
-            lo = [min(se_i, y_i - FLOOR * 0.5) for se_i, y_i in zip(se, y, strict=True)]
-            tag = "paired" if s["paired"] else "re-prepared"
-            line = ax.errorbar(x, y, yerr=[lo, se], fmt="o-", ms=4, capsize=2,
-                               label=f"{s['knob']} ({tag})")[0]
-            for p, xi, yi in zip(pts, x, y, strict=True):
-                ref = " (ref)" if p["value"] == s["reference"] else ""
-                ax.annotate(f"{p['value']:g}{ref}", (xi, yi), fontsize=6, xytext=(3, 3),
-                            textcoords="offset points", color=line.get_color())
-                if p["value"] == s["cheapest_value"]:
-                    ax.plot(xi, yi, "o", ms=14, mfc="none", mec="tab:green", mew=1.5)
-                if p["value"] in s["pareto_values"]:
-                    ax.plot(xi, yi, "*", ms=11, mfc="none", mec="k")
-                if p["value"] == s["default"]:
-                    ax.plot(xi, yi, "s", ms=9, mfc="none", mec=line.get_color())
-        ax.axhline(TARGET, color="grey", ls=":", label="1 %")
-        ax.set(xscale="log", yscale="log", xlabel="wall time per run [s]",
-               ylabel=f"|relative error| of {quantity} (0 drawn at {FLOOR:g})",
-               title=f"{scene}: {quantity}, {engine} (stars: Pareto front, boxes: default, "
-               "green rings: cheapest good)")
-        ax.title.set_fontsize(9)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
