@@ -252,3 +252,26 @@ def test_page_opens_cleanly_in_chromium(report, tmp_path: Path) -> None:
     result = json.loads(found.group(1).replace("&quot;", '"'))
     assert result["images"] == page.count("<img ") == 3
     assert all(w > 0 for w in result["widths"]), f"images that did not load: {result}"
+
+
+def test_partial_sweeps_and_skips_are_shown(tmp_path: Path) -> None:
+    results = copy_results(tmp_path / "results")
+    (results / "scene_accuracy_yade").mkdir()
+    (results / "scene_accuracy_yade" / "scene_accuracy.json").write_text(
+        json.dumps(scene_accuracy_doc()))
+    (results / "skips.json").write_text(json.dumps({
+        "engine": "liggghts", "seeds": 4, "small_bed": {"width_d": 8.0},
+        "lateral": {"walls": {"mean_sem": [38.9, 2.0]}, "periodic": {"mean_sem": [30.4, 1.2]},
+                    "theta_a_change_deg": [-8.5, 2.3], "significant": True, "speedup": 1.17},
+        "mpi": {"rows": [{"length_d": 30.0, "width_d": 12.0, "n_grains": 3069,
+                          "speedup_steps_per_s": 1.93}]}}))
+    out = tmp_path / "report"
+    build(results, out)
+    page = (out / "index.html").read_text()
+    assert "scene_accuracy_yade/scene_accuracy.json" in page
+    head = rows(out / "headline.csv")
+    lateral = [r for r in head if r["what"] == "skip: periodic sides instead of walls"]
+    assert len(lateral) == 1 and lateral[0]["outcome"] == "NOT equal"
+    assert float(lateral[0]["value"]) == 1.17
+    mpi = [r for r in head if r["what"].startswith("MPI")]
+    assert [float(r["value"]) for r in mpi] == [1.93]

@@ -205,6 +205,31 @@ def accuracy_section(p: Page) -> str:
 
 
 def scene_accuracy_section(p: Page) -> str:
+    return _scene_accuracy_main(p) + _scene_accuracy_partial(p)
+
+
+def _scene_accuracy_partial(p: Page) -> str:
+    """Sweeps of a few knobs written to results/scene_accuracy_*/ (`--knob ... --out`): their
+    per-knob and per-value tables, after the main sweep."""
+    body = []
+    for path in sorted(p.results.glob("scene_accuracy_*/scene_accuracy.json")):
+        name = str(path.relative_to(p.results))
+        command = (f"granbench bench accuracy --scene ... --knob ... --out "
+                   f"bench/results/{path.parent.name}")
+        doc = p.doc(name, command)
+        if doc is None:
+            continue
+        with reading(path):
+            knobs, points = tabs.scene_accuracy_tables(doc)
+            engines = ", ".join(f"{k} {v}" for k, v in (doc.get("engines") or {}).items())
+            body.append(f"<h3>{esc(name)}</h3>" + p.source(name, command)
+                        + f"<p>{esc(doc.get('seeds'))} seeds, engines {esc(engines)}.</p>"
+                        + (table(knobs.rename(columns=KNOB_HEADERS)) + table(points)
+                           if len(knobs) else "<p>No knobs in the summary.</p>"))
+    return "".join(body)
+
+
+def _scene_accuracy_main(p: Page) -> str:
     name = "scene_accuracy.json"
     doc = p.doc(name, COMMANDS[name])
     if doc is None:

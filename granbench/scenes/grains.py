@@ -38,7 +38,10 @@ class GrainParams:
                             hi=10.0)
     rolling_friction: float = param(0.1, "rolling friction mu_r (0 = off)", lo=0.0, hi=10.0)
     model: str = param("hertz", "normal contact law", choices=("hertz", "hooke"))
-    timestep_fraction: float = param(0.1, "dt / Rayleigh time step of the smallest grain",
+    # 0.2: theta_a on YADE and on LIGGGHTS at 20 deg/s is within 1-2 % of dt 0.05 up to 0.3
+    # (granbench bench accuracy --scene tilt), and contacts keep their restitution within 1 %
+    # (t_c/20 for impacts at sqrt(g d) on the default beads); 0.3 is the trusted limit
+    timestep_fraction: float = param(0.2, "dt / Rayleigh time step of the smallest grain",
                                      lo=1e-4, hi=0.3)
     seed: int = param(0, "packing number (0, 1, 2, ...)", lo=0, hi=100000)
 
