@@ -152,9 +152,11 @@ def test_pareto_front() -> None:
 @pytest.mark.parametrize("size", ["full", "quick"])
 def test_knob_definitions(size: str) -> None:
     specs = sk.specs(size, list(sa.SCENES))
-    assert [s.scene for s in specs] == ["tilt", "point-load"]
-    bed_keys = {"tilt": {f.name for f in dataclasses.fields(BedParams)},
-                "point-load": set(BED_FIELDS)}
+    # drag and slider have a full configuration only (paired knobs on the tests' small beds)
+    assert [s.scene for s in specs] == (["tilt", "point-load"] if size == "quick"
+                                        else ["tilt", "point-load", "drag", "slider"])
+    bed = {f.name for f in dataclasses.fields(BedParams)}
+    bed_keys = {"tilt": bed, "drag": bed, "slider": bed, "point-load": set(BED_FIELDS)}
     for spec in specs:
         for knob in spec.knobs:
             assert spec.default(knob) in knob.values and knob.reference in knob.values
@@ -167,7 +169,9 @@ def test_knob_definitions(size: str) -> None:
     if size == "quick":
         assert all(len(s.knobs) == 1 and len(s.knobs[0].values) == 2 for s in specs)
     else:
-        tilt, point_load = specs
+        tilt, point_load, drag, slider = specs
+        assert {k.name for k in drag.knobs} == {"timestep_fraction", "speed_sqrt_gd"}
+        assert [k.name for k in slider.knobs] == ["timestep_fraction"]
         assert {k.name for k in tilt.knobs} == {"timestep_fraction", "rate_deg_s",
                                                 "theta_start_deg", "young_pa", "restitution",
                                                 "rolling_friction", "depth_d", "width_d"}

@@ -50,7 +50,7 @@ from granbench.runner import RunResult
 from granbench.scenes.point_load import prepare_layer
 from granbench.scenes.run import SceneResult, prepare_bed, run_scene
 
-SCENES = ("tilt", "point-load")
+SCENES = ("tilt", "point-load", "drag", "slider")
 TIMEOUT_S = 1800.0
 NAN = math.nan
 
@@ -86,7 +86,7 @@ def _timed(fn: Callable[..., SceneResult], *args: Any, **kw: Any
 
 
 def prepare(engine: Engine, spec: SceneSpec, p: Any, outdir: Path) -> tuple[SceneResult, float]:
-    fn = prepare_bed if spec.scene == "tilt" else prepare_layer
+    fn = prepare_layer if spec.scene == "point-load" else prepare_bed
     res, wall, _ = _timed(fn, engine, p, outdir, TIMEOUT_S)
     return res, wall
 

@@ -17,7 +17,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from granbench.params import validate
+from granbench.scenes.drag import DragParams
 from granbench.scenes.point_load import PointLoadParams
+from granbench.scenes.slider import SliderParams
 from granbench.scenes.tilt import TiltParams
 
 TARGET = 0.01  # relative error
@@ -61,7 +63,7 @@ class SceneSpec:
 
     def bed_size(self) -> dict[str, Any]:
         b = self.base
-        if self.scene == "tilt":
+        if self.scene != "point-load":
             return {"length_d": b.length_d, "width_d": b.width_d, "depth_d": b.depth_d,
                     "diameter_m": b.diameter_m, "n_grains_poured": b.n_grains()}
         return {"n_disks": b.n_disks, "width_d": b.width_d, "diameter_m": b.diameter_m}
@@ -100,6 +102,21 @@ POINT_KNOBS = (
     Knob("n_disks", (150, 300, 600), 600, paired=False, coupled=_width),
 )
 
+# Drag mu and the slider's travel: the small beds of the scene tests (6 mm grains, 8 x 6 x 3 d
+# and 12 x 8 x 3 d, Sigma* = 9), the paired knobs only. The drag is fast (0.2 sqrt(g d), the
+# plate travels 3.5 d); the slider sits 3 deg below an input theta_a of 30 deg, where on these
+# beds it stops after a few d on some packings and slides past l* = 10 d on others, so its
+# travel (capped at l*) has a large spread between packings.
+DRAG_BASE = dict(length_d=8.0, width_d=6.0, depth_d=3.0, diameter_m=6e-3, young_pa=5e6,
+                 sigma_star=9.0, p_star=0.6, speed_sqrt_gd=0.2, transient_d=0.5, measure_d=3.0,
+                 max_time_s=1.5)
+SLIDER_BASE = dict(length_d=12.0, width_d=8.0, depth_d=3.0, diameter_m=6e-3, young_pa=5e6,
+                   sigma_star=9.0, max_time_s=0.5, theta_a_deg=30.0)
+DT_KNOB = Knob("timestep_fraction", (0.3, 0.2, 0.1, 0.05), 0.05, paired=True)
+DRAG_KNOBS = (DT_KNOB, Knob("speed_sqrt_gd", (0.4, 0.2, 0.1), 0.1, paired=True))
+# the slider's travel had not converged at 0.05 on 2 of 4 packings: one step finer
+SLIDER_KNOBS = (Knob("timestep_fraction", (0.3, 0.2, 0.1, 0.05, 0.025), 0.025, paired=True),)
+
 # Quick configuration (the test): tiny beds of soft 6 mm grains (theta_a ~40 deg on 65
 # grains, hence the high give-up angle), a later start and a faster tilt, coarse steps, two
 # values of one paired knob per quantity (its default and the reference), 2 seeds.
@@ -126,6 +143,11 @@ def specs(size: str, scenes: list[str]) -> list[SceneSpec]:
         base = validate(PointLoadParams(**(QUICK_POINT_BASE if quick else POINT_BASE)))
         out.append(SceneSpec("point-load", "p_star", base,
                              QUICK_POINT_KNOBS if quick else POINT_KNOBS))
+    if "drag" in scenes and not quick:
+        out.append(SceneSpec("drag", "mu", validate(DragParams(**DRAG_BASE)), DRAG_KNOBS))
+    if "slider" in scenes and not quick:
+        out.append(SceneSpec("slider", "distance_d", validate(SliderParams(**SLIDER_BASE)),
+                             SLIDER_KNOBS))
     for spec in out:  # the shipped default must be one of the swept values
         for knob in spec.knobs:
             if spec.default(knob) not in knob.values or knob.reference not in knob.values:
