@@ -8,6 +8,8 @@ rolling: rolling friction 0.1 (the default) vs 0 (no rolling-resistance model): 
     packings and wall time per tilt.
 thermo: one tilt deck as rendered (thermo output once per check) vs the same deck with thermo
     every 10 steps (a hand-written deck's habit): wall time and LIGGGHTS' own output time.
+skin: one tilt deck with the neighbour skin at 0.1, 0.25 (as rendered), 0.5 and 1 d, 5
+    alternating rounds: median wall time and theta_a from each run's own series.
 mpi: the bed pour of 0.1 s of physical time with 1 and 2 MPI ranks at three bed sizes: engine
     steps per second (Loop time in the log), so that settling differences do not count.
 LIGGGHTS only. Writes bench/results/skips.json.
@@ -117,6 +119,46 @@ def thermo_part(engine, base: TiltParams, work: Path, repeats: int = 5) -> dict[
     return out
 
 
+def skin_part(engine, base: TiltParams, work: Path, repeats: int = 5) -> dict[str, Any]:
+    from granbench.scenes.tilt import avalanche_angle
+
+    r = run_scene("tilt", engine, base, work / "as-rendered", 7200.0)
+    if not r.run.ok:
+        raise RuntimeError(f"tilt: {r.run.status.value} {r.run.message}")
+    src = work / "as-rendered" / "tilt"
+    d_m = base.diameter_m
+    rows = {skin_d: {"skin_d": skin_d, "wall_s": [], "theta_a_deg": []}
+            for skin_d in (0.1, 0.25, 0.5, 1.0)}
+    for k in range(repeats):  # alternating, so that a change of load hits every skin alike
+        for skin_d, row in rows.items():
+            d = work / f"skin-{skin_d:g}-{k}"
+            shutil.copytree(src, d)
+            for name in ("log.lammps", "series.txt", "stdout.txt", "stderr.txt"):
+                (d / name).unlink(missing_ok=True)
+            deck = d / "deck.in"
+            skin_m = skin_d * d_m
+            text, n = re.subn(r"^neighbor +\S+ +(\w+)$", rf"neighbor        {skin_m!r} \1",
+                              deck.read_text(), flags=re.M)
+            if n != 1:
+                raise RuntimeError(f"{deck}: expected one neighbor line, found {n}")
+            deck.write_text(text)
+            t0 = time.perf_counter()
+            outcome = engine.launch(engine.find(), deck, 7200.0)
+            row["wall_s"].append(time.perf_counter() - t0)
+            status, _, _ = engine.classify(outcome)
+            if status.value != "ok":
+                raise RuntimeError(f"{deck}: {status.value}")
+            series = engine.parse(d)["series"]
+            row["theta_a_deg"].append(avalanche_angle(series, base.avalanche_disp_d * d_m))
+    for row in rows.values():
+        row["wall_median_s"] = sorted(row["wall_s"])[len(row["wall_s"]) // 2]
+    rows = list(rows.values())
+    ref = next(r for r in rows if r["skin_d"] == 0.25)
+    for r in rows:
+        r["speedup_vs_rendered"] = ref["wall_median_s"] / r["wall_median_s"]
+    return {"rows": rows}
+
+
 def mpi_part(engine, work: Path) -> list[dict[str, Any]]:
     rows = []
     for length, width in ((30.0, 12.0), (60.0, 24.0), (120.0, 24.0)):
@@ -142,7 +184,7 @@ def mpi_part(engine, work: Path) -> list[dict[str, Any]]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--parts", default="lateral,rolling,thermo,mpi")
+    ap.add_argument("--parts", default="lateral,rolling,thermo,skin,mpi")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "skips.json")
     args = ap.parse_args(argv)
     engine = get_engine("liggghts")
@@ -164,6 +206,9 @@ def main(argv: list[str] | None = None) -> int:
             elif part == "thermo":
                 prepare_bed(engine, base, work / "bed", 7200.0)
                 res = thermo_part(engine, base, work / part)
+            elif part == "skin":
+                prepare_bed(engine, base, work / "bed", 7200.0)
+                res = skin_part(engine, base, work / part)
             elif part == "mpi":
                 res = {"rows": mpi_part(engine, work / part)}
             else:

@@ -375,6 +375,12 @@ def skips_headline(doc: dict[str, Any], file: str) -> list[dict[str, Any]]:
         out.append(headline_row("skip: thermo once per check instead of every 10 steps", engine,
                                 "one tilt deck", value, "x", "", "equal (same deck)",
                                 f"runs: {ratios}" if ratios else "", file))
+    for row in (doc.get("skin") or {}).get("rows", []):
+        thetas = row.get("theta_a_deg") or []
+        out.append(headline_row(f"neighbour skin {row['skin_d']:g} d against 0.25 d (speedup)",
+                                engine, "one tilt deck", row["speedup_vs_rendered"], "x", "",
+                                "", "theta_a " + ", ".join(f"{t:.3f}" for t in thetas[:1]),
+                                file))
     for row in (doc.get("mpi") or {}).get("rows", []):
         out.append(headline_row("MPI: 2 ranks / 1 rank, engine steps per second", engine,
                                 f"bed pour, {row['n_grains']} grains", row["speedup_steps_per_s"],
