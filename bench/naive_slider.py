@@ -22,8 +22,8 @@ import argparse
 import dataclasses
 import json
 import os
+import re
 import resource
-import shutil
 import sys
 import tempfile
 import time
@@ -32,6 +32,8 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from deck_edits import edited_copy, launch_ok, replace_line  # noqa: E402
 
 from granbench.engines import get_engine  # noqa: E402
 from granbench.parse.liggghts_dump import read_dump  # noqa: E402
@@ -63,27 +65,16 @@ def ok(result: Any, what: str) -> Any:
 def with_dumps(rundir: Path, every: int) -> Path:
     """A copy of a rendered slider run directory whose deck also dumps every grain and the plate
     every `every` steps from the start (the naive deck's full dumps)."""
+    anchor = "variable        nstep equal step"
+    dump = f"dump            naive all custom {every} dump.grains {DUMP_COLUMNS}"
     naive = rundir.parent / (rundir.name + "-dumps")
-    shutil.copytree(rundir, naive)
-    deck = naive / "deck.in"
-    text = deck.read_text()
-    anchor = "variable        nstep equal step\n"
-    if anchor not in text:
-        raise RuntimeError(f"{deck}: no line {anchor.strip()!r} to put the dump after")
-    dump = f"dump            naive all custom {every} dump.grains {DUMP_COLUMNS}\n"
-    deck.write_text(text.replace(anchor, anchor + dump, 1))
-    for name in ("series.txt", "log.lammps", "stdout.txt", "stderr.txt", "run.json"):
-        (naive / name).unlink(missing_ok=True)
+    edited_copy(rundir, naive, replace_line(f"^{re.escape(anchor)}$", f"{anchor}\n{dump}"))
     return naive
 
 
 def run_naive(engine, rundir: Path, timeout_s: float) -> tuple[Any, int]:
     """Launch the dumped deck and read everything it wrote (series and every dump frame)."""
-    found = engine.find()
-    outcome = engine.launch(found, rundir / "deck.in", timeout_s)
-    status, message, _ = engine.classify(outcome)
-    if status.value != "ok":
-        raise RuntimeError(f"naive deck: {status.value} {message}")
+    launch_ok(engine, rundir / "deck.in", timeout_s)
     tables = engine.parse(rundir)
     dump = read_dump(rundir / "dump.grains")
     return tables, int(dump.step.nunique())

@@ -23,7 +23,6 @@ import json
 import math
 import os
 import re
-import shutil
 import sys
 import tempfile
 import time
@@ -32,6 +31,8 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from deck_edits import edited_copy, launch, launch_ok, replace_line  # noqa: E402
 
 from granbench.engines import get_engine  # noqa: E402
 from granbench.pipeline import run_case  # noqa: E402
@@ -86,77 +87,58 @@ def loop_time(log: Path) -> tuple[float, int]:
     return total, steps
 
 
-def thermo_part(engine, base: TiltParams, work: Path, repeats: int = 5) -> dict[str, Any]:
+def rendered_tilt(engine, base: TiltParams, work: Path) -> Path:
+    """The run directory of one tilt as granbench renders it (the deck the edits start from)."""
     r = run_scene("tilt", engine, base, work / "as-rendered", 7200.0)
     if not r.run.ok:
         raise RuntimeError(f"tilt: {r.run.status.value} {r.run.message}")
-    src = work / "as-rendered" / "tilt"
+    return work / "as-rendered" / "tilt"
+
+
+def median(xs: list[float]) -> float:
+    return sorted(xs)[len(xs) // 2]
+
+
+def thermo_part(engine, base: TiltParams, work: Path, repeats: int = 5) -> dict[str, Any]:
+    src = rendered_tilt(engine, base, work)
     out: dict[str, Any] = {"as_rendered": [], "thermo_10": []}
     for k in range(repeats):  # alternating, so that a change of load hits both alike
         for label, every in (("as_rendered", None), ("thermo_10", 10)):
             d = work / f"{label}-{k}"
-            shutil.copytree(src, d)
-            for name in ("log.lammps", "series.txt", "stdout.txt", "stderr.txt"):
-                (d / name).unlink(missing_ok=True)
-            deck = d / "deck.in"
-            if every:
-                text, n = re.subn(r"^thermo +\d+$", f"thermo          {every}",
-                                  deck.read_text(), flags=re.M)
-                if n == 0:
-                    raise RuntimeError(f"{deck}: no thermo line")
-                deck.write_text(text)
-            t0 = time.perf_counter()
-            outcome = engine.launch(engine.find(), deck, 7200.0)
-            wall = time.perf_counter() - t0
-            status, _, _ = engine.classify(outcome)
+            edit = (replace_line(r"^thermo +\d+$", f"thermo          {every}", count=None)
+                    if every else (lambda text: text))
+            wall, status, _ = launch(engine, edited_copy(src, d, edit))
             loop, steps = loop_time(d / "log.lammps")
-            out[label].append({"status": status.value, "wall_s": wall, "loop_s": loop,
+            out[label].append({"status": status, "wall_s": wall, "loop_s": loop,
                                "steps": steps, "log_bytes": (d / "log.lammps").stat().st_size})
     ratios = sorted(b["wall_s"] / a["wall_s"]
                     for a, b in zip(out["as_rendered"], out["thermo_10"], strict=True))
     out["slowdowns"] = ratios
-    out["slowdown_median"] = ratios[len(ratios) // 2]
+    out["slowdown_median"] = median(ratios)
     return out
 
 
 def skin_part(engine, base: TiltParams, work: Path, repeats: int = 5) -> dict[str, Any]:
     from granbench.scenes.tilt import avalanche_angle
 
-    r = run_scene("tilt", engine, base, work / "as-rendered", 7200.0)
-    if not r.run.ok:
-        raise RuntimeError(f"tilt: {r.run.status.value} {r.run.message}")
-    src = work / "as-rendered" / "tilt"
+    src = rendered_tilt(engine, base, work)
     d_m = base.diameter_m
     rows = {skin_d: {"skin_d": skin_d, "wall_s": [], "theta_a_deg": []}
             for skin_d in (0.1, 0.25, 0.5, 1.0)}
     for k in range(repeats):  # alternating, so that a change of load hits every skin alike
         for skin_d, row in rows.items():
             d = work / f"skin-{skin_d:g}-{k}"
-            shutil.copytree(src, d)
-            for name in ("log.lammps", "series.txt", "stdout.txt", "stderr.txt"):
-                (d / name).unlink(missing_ok=True)
-            deck = d / "deck.in"
-            skin_m = skin_d * d_m
-            text, n = re.subn(r"^neighbor +\S+ +(\w+)$", rf"neighbor        {skin_m!r} \1",
-                              deck.read_text(), flags=re.M)
-            if n != 1:
-                raise RuntimeError(f"{deck}: expected one neighbor line, found {n}")
-            deck.write_text(text)
-            t0 = time.perf_counter()
-            outcome = engine.launch(engine.find(), deck, 7200.0)
-            row["wall_s"].append(time.perf_counter() - t0)
-            status, _, _ = engine.classify(outcome)
-            if status.value != "ok":
-                raise RuntimeError(f"{deck}: {status.value}")
+            edit = replace_line(r"^neighbor +\S+ +(\w+)$",
+                                rf"neighbor        {skin_d * d_m!r} \1")
+            row["wall_s"].append(launch_ok(engine, edited_copy(src, d, edit)))
             series = engine.parse(d)["series"]
             row["theta_a_deg"].append(avalanche_angle(series, base.avalanche_disp_d * d_m))
     for row in rows.values():
-        row["wall_median_s"] = sorted(row["wall_s"])[len(row["wall_s"]) // 2]
-    rows = list(rows.values())
-    ref = next(r for r in rows if r["skin_d"] == 0.25)
-    for r in rows:
-        r["speedup_vs_rendered"] = ref["wall_median_s"] / r["wall_median_s"]
-    return {"rows": rows}
+        row["wall_median_s"] = median(row["wall_s"])
+    ref = rows[0.25]
+    for row in rows.values():
+        row["speedup_vs_rendered"] = ref["wall_median_s"] / row["wall_median_s"]
+    return {"rows": list(rows.values())}
 
 
 def mpi_part(engine, work: Path) -> list[dict[str, Any]]:
