@@ -23,6 +23,7 @@ import pandas as pd
 
 from granbench.bench import report_figures as figs
 from granbench.bench import report_tables as tabs
+from granbench.bench.accuracy import WALL_TIE
 from granbench.bench.report import plot
 from granbench.errors import InputError
 
@@ -197,11 +198,23 @@ def accuracy_section(p: Page) -> str:
         return (p.source(name, COMMANDS[name])
                 + f"<p>Configuration {esc(doc.get('configuration'))}, target "
                 f"{esc(cell(100 * doc['target']))} % relative error, {len(doc['rows'])} runs. "
-                "Cheapest: the least wall time among the dt / t_c that reach the target; "
+                "Cheapest: among the dt / t_c that reach the target, the coarsest whose wall "
+                f"time is within {esc(cell(100 * WALL_TIE))} % of the least (launch noise); "
                 "coarsest: the largest such dt / t_c.</p>" + table(t)
                 + p.csv("accuracy_summary.csv", t)
                 + p.png("accuracy.png", "contact-level error vs wall time",
                         p.results / "accuracy.png", lambda path: figs.accuracy_figure(doc, path)))
+
+
+def _engines(doc: dict[str, Any]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in (doc.get("engines") or {}).items())
+
+
+def _per_value(points: pd.DataFrame) -> pd.DataFrame:
+    """The per-value table without the knob-level columns that repeat on each of its rows in
+    the CSV (on the page they stand in the per-knob table above)."""
+    return points[[c for c in points.columns if c not in
+                   ("reference_value", "rule", "default_cost_ratio", "meets_target")]]
 
 
 def scene_accuracy_section(p: Page) -> str:
@@ -221,10 +234,9 @@ def _scene_accuracy_partial(p: Page) -> str:
             continue
         with reading(path):
             knobs, points = tabs.scene_accuracy_tables(doc)
-            engines = ", ".join(f"{k} {v}" for k, v in (doc.get("engines") or {}).items())
             body.append(f"<h3>{esc(name)}</h3>" + p.source(name, command)
-                        + f"<p>{esc(doc.get('seeds'))} seeds, engines {esc(engines)}.</p>"
-                        + (table(knobs.rename(columns=KNOB_HEADERS)) + table(points)
+                        + f"<p>{esc(doc.get('seeds'))} seeds, engines {esc(_engines(doc))}.</p>"
+                        + (table(knobs.rename(columns=KNOB_HEADERS)) + table(_per_value(points))
                            if len(knobs) else "<p>No knobs in the summary.</p>"))
     return "".join(body)
 
@@ -236,7 +248,7 @@ def _scene_accuracy_main(p: Page) -> str:
         return p.missing(name, COMMANDS[name])
     with reading(p.results / name):
         knobs, points = tabs.scene_accuracy_tables(doc)
-        engines = ", ".join(f"{k} {v}" for k, v in (doc.get("engines") or {}).items())
+        engines = _engines(doc)
         cost = doc.get("cost_target", tabs.COST_TARGET)
         setup = {k: doc[k] for k in ("base", "bed") if k in doc}
         intro = (f"<p>Configuration {esc(doc.get('configuration'))}, {esc(doc.get('seeds'))} "
@@ -254,12 +266,9 @@ def _scene_accuracy_main(p: Page) -> str:
                  f"{esc(json.dumps(setup, indent=1))}</pre></details>")
         if not len(knobs):
             return p.source(name, COMMANDS[name]) + intro + "<p>No knobs in the summary.</p>"
-        # the knob-level columns repeat on every row of the CSV; on the page they are above
-        cols = [c for c in points.columns if c not in
-                ("reference_value", "rule", "default_cost_ratio", "meets_target")]
         return (p.source(name, COMMANDS[name]) + intro + "<h3>Per knob</h3>"
                 + table(knobs.rename(columns=KNOB_HEADERS))
-                + "<h3>Per knob value</h3>" + table(points[cols])
+                + "<h3>Per knob value</h3>" + table(_per_value(points))
                 + p.csv("scene_accuracy_summary.csv", points)
                 + p.png(SCENE_FIGURE, "scene-level relative error vs wall time",
                         draw=lambda path: figs.scene_accuracy_figure(doc, path)))
