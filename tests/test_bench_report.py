@@ -7,13 +7,12 @@ from __future__ import annotations
 import csv
 import json
 import math
-import re
 import shutil
 from pathlib import Path
 from typing import Any
 
 import pytest
-from test_report_html import PROBE, browse
+from test_report_html import probe_page
 
 from granbench.bench.html_report import COMMANDS, CSVS, SCENE_FIGURE, build
 from granbench.errors import InputError
@@ -238,18 +237,7 @@ def test_page_opens_cleanly_in_chromium(report, tmp_path: Path) -> None:
     _, out, _ = report
     page = (out / "index.html").read_text()
     # the probe lies next to the page: its images are relative links
-    probe = out / "probe.html"
-    probe.write_text(page.replace("</body>", PROBE + "</body>"))
-    try:
-        run = browse(probe, tmp_path, "--dump-dom")
-    finally:
-        probe.unlink()
-    assert run.returncode == 0, run.stderr[-2000:]
-    console = [ln for ln in run.stderr.splitlines() if ":CONSOLE" in ln]
-    assert not console, "messages in the browser console:\n" + "\n".join(console)
-    found = re.search(r'data-probe="([^"]*)"', run.stdout)
-    assert found, "the page did not finish loading: " + run.stdout[:500]
-    result = json.loads(found.group(1).replace("&quot;", '"'))
+    result, _ = probe_page(out / "index.html", out / "probe.html", tmp_path)
     assert result["images"] == page.count("<img ") == 3
     assert all(w > 0 for w in result["widths"]), f"images that did not load: {result}"
 

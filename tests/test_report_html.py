@@ -39,18 +39,28 @@ def browse(page: Path, tmp: Path, *extra: str) -> subprocess.CompletedProcess:
     return subprocess.run(args, capture_output=True, text=True, timeout=120)
 
 
-def check_page(page: Path, tmp: Path, min_images: int) -> None:
-    probe = tmp / f"probe-{page.parent.name}.html"
+def probe_page(page: Path, probe: Path, tmp: Path, *extra: str
+               ) -> tuple[dict, subprocess.CompletedProcess]:
+    """Open a copy of the page with PROBE appended (at `probe`) in headless Chromium; assert it
+    ran without console messages and finished loading; the probe's result (images, widths) and
+    the browser's run."""
     probe.write_text(page.read_text().replace("</body>", PROBE + "</body>"))
-    shot = tmp / f"{page.parent.name}.png"
-    run = browse(probe, tmp, "--dump-dom", f"--screenshot={shot}", "--window-size=1200,1600",
-                 "--hide-scrollbars")
+    try:
+        run = browse(probe, tmp, "--dump-dom", *extra)
+    finally:
+        probe.unlink()
     assert run.returncode == 0, run.stderr[-2000:]
     console = [ln for ln in run.stderr.splitlines() if ":CONSOLE" in ln]
     assert not console, "messages in the browser console:\n" + "\n".join(console)
     found = re.search(r'data-probe="([^"]*)"', run.stdout)
     assert found, "the page did not finish loading: " + run.stdout[:500]
-    result = json.loads(found.group(1).replace("&quot;", '"'))
+    return json.loads(found.group(1).replace("&quot;", '"')), run
+
+
+def check_page(page: Path, tmp: Path, min_images: int) -> None:
+    shot = tmp / f"{page.parent.name}.png"
+    result, run = probe_page(page, tmp / f"probe-{page.parent.name}.html", tmp,
+                        f"--screenshot={shot}", "--window-size=1200,1600", "--hide-scrollbars")
     assert result["images"] >= min_images
     assert all(w > 100 for w in result["widths"]), f"images that did not decode: {result}"
     assert shot.exists(), run.stderr[-2000:]
