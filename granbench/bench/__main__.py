@@ -1,5 +1,5 @@
 """python3 -m granbench.bench stability|overhead|accuracy [--quick] [--engine E ...] [--out DIR]
-                             accuracy --scene tilt|point-load|all [--seeds N] [...]
+                             accuracy --scene tilt|point-load|drag|slider|all [--knob K] [--seeds N]
                              report [--results DIR] [--out DIR]
 
 stability: timestep sweeps of the packed box (hertz, hooke) and of the elastic gas, the
@@ -8,10 +8,11 @@ the long gas run, on every installed engine; writes stability.csv / .json / .png
 overhead: granbench's fixed cost per run against the engine's time; writes overhead.json.
 accuracy: the verification impacts swept over dt / t_c, error against wall time; writes
 accuracy.csv / .json / .png.
-accuracy --scene: theta_a (tilt) and the point-load threshold P* swept over their numerics
-(time step, tilt / loading rate, Young's modulus, restitution, bed or layer size) against a
-converged reference over seeds; writes scene_accuracy.csv / .json / .png. Default engine:
-LIGGGHTS (else the reference DEM); the full configuration takes about an hour of one core.
+accuracy --scene: theta_a (tilt), the point-load threshold P*, drag mu and the slider's
+travel swept over their numerics (time step, tilt / loading / drag rate, Young's modulus,
+restitution, bed or layer size; --knob: only those) against a converged reference over seeds;
+writes scene_accuracy.csv / .json / .png. Default engine: LIGGGHTS (else the reference DEM);
+the full configuration takes about an hour of one core.
 report: one HTML page (index.html) over every result file in --results (default
 bench/results), with a CSV per table and its PNGs, in --out (default <results>/report).
 --quick is the smallest configuration (seconds per engine; --scene: under a minute).

@@ -1,5 +1,6 @@
-"""Run time against error for the scene quantities: the avalanche angle theta_a (scene tilt)
-and the point-load threshold P* (scene point-load), each swept over the numerics that matter
+"""Run time against error for the scene quantities: the avalanche angle theta_a (scene tilt),
+the point-load threshold P* (point-load), drag mu (drag) and the slider's travel (slider),
+each swept over the numerics that matter
 (granbench.bench.scene_knobs), against a converged reference value with its statistical error.
 
 Per seed the base packing is prepared once and the base run (every knob at its default) is made
