@@ -23,10 +23,8 @@ import dataclasses
 import json
 import os
 import re
-import resource
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
@@ -35,25 +33,13 @@ sys.path.insert(0, str(ROOT))
 
 from deck_edits import edited_copy, launch_ok, replace_line  # noqa: E402
 
+from granbench.bench.scene_accuracy import timed  # noqa: E402
 from granbench.engines import get_engine  # noqa: E402
 from granbench.parse.liggghts_dump import read_dump  # noqa: E402
 from granbench.scenes.run import prepare_bed, run_scene  # noqa: E402
 from granbench.scenes.slider import SliderParams, slider_context  # noqa: E402
 
 DUMP_COLUMNS = "id type x y z vx vy vz fx fy fz omegax omegay omegaz radius"
-
-
-def _cpu() -> float:
-    r = resource.getrusage(resource.RUSAGE_CHILDREN)
-    s = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime + s.ru_utime + s.ru_stime
-
-
-def timed(fn, *args) -> tuple[Any, float, float]:
-    """(result, wall s, CPU s of this process and its finished children)."""
-    t0, c0 = time.perf_counter(), _cpu()
-    out = fn(*args)
-    return out, time.perf_counter() - t0, _cpu() - c0
 
 
 def ok(result: Any, what: str) -> Any:

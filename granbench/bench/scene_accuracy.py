@@ -71,24 +71,23 @@ def bench_cache(root: Path) -> Iterator[None]:
             os.environ["GRANBENCH_CACHE"] = old
 
 
-def _cpu() -> float:
+def cpu_seconds() -> float:
     own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF,
                                                   resource.RUSAGE_CHILDREN))
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def _timed(fn: Callable[..., SceneResult], *args: Any, **kw: Any
-           ) -> tuple[SceneResult, float, float]:
+def timed(fn: Callable[..., Any], *args: Any, **kw: Any) -> tuple[Any, float, float]:
     """The result, its wall time and its CPU time (this process and the engine process: on a
     shared machine the CPU time is the cost that the load does not stretch)."""
-    t0, c0 = time.perf_counter(), _cpu()
+    t0, c0 = time.perf_counter(), cpu_seconds()
     out = fn(*args, **kw)
-    return out, time.perf_counter() - t0, _cpu() - c0
+    return out, time.perf_counter() - t0, cpu_seconds() - c0
 
 
 def prepare(engine: Engine, spec: SceneSpec, p: Any, outdir: Path) -> tuple[SceneResult, float]:
     fn = prepare_layer if spec.scene == "point-load" else prepare_bed
-    res, wall, _ = _timed(fn, engine, p, outdir, TIMEOUT_S)
+    res, wall, _ = timed(fn, engine, p, outdir, TIMEOUT_S)
     return res, wall
 
 
@@ -111,7 +110,7 @@ def _stage(engine: Engine, spec: SceneSpec, knob: Knob, value: Any, seed: int, p
     if not prepared.run.ok:
         return _row(spec, engine, knob, value, seed, prepared.run, {}, NAN, prep_wall,
                     "prepare")
-    res, wall, cpu = _timed(run_scene, spec.scene, engine, p, outdir, TIMEOUT_S,
+    res, wall, cpu = timed(run_scene, spec.scene, engine, p, outdir, TIMEOUT_S,
                             prepared=prepared)
     return _row(spec, engine, knob, value, seed, res.run, res.summary, wall, prep_wall, "run",
                 len(prepared.tables["bed"]), cpu)
