@@ -152,7 +152,7 @@ def test_pareto_front() -> None:
 @pytest.mark.parametrize("size", ["full", "quick"])
 def test_knob_definitions(size: str) -> None:
     specs = sk.specs(size, list(sa.SCENES))
-    # drag and slider have a full configuration only (paired knobs on the tests' small beds)
+    # drag and slider have a full configuration only (on the scene tests' small beds)
     assert [s.scene for s in specs] == (["tilt", "point-load"] if size == "quick"
                                         else ["tilt", "point-load", "drag", "slider"])
     bed = {f.name for f in dataclasses.fields(BedParams)}
@@ -161,8 +161,9 @@ def test_knob_definitions(size: str) -> None:
         for knob in spec.knobs:
             assert spec.default(knob) in knob.values and knob.reference in knob.values
             # a knob re-prepares the packing exactly when it is part of the packing's key
-            # (the time step is, but pairing keeps the packing prepared at the default)
-            if knob.name != "timestep_fraction":
+            # (the time step and the skin are, but pairing keeps the packing prepared at the
+            # default)
+            if knob.name not in ("timestep_fraction", "skin_d"):
                 assert knob.paired == (knob.name not in bed_keys[spec.scene]), knob
             for value in knob.values:
                 spec.params(1, knob, value)  # every value is a valid scene
@@ -170,13 +171,15 @@ def test_knob_definitions(size: str) -> None:
         assert all(len(s.knobs) == 1 and len(s.knobs[0].values) == 2 for s in specs)
     else:
         tilt, point_load, drag, slider = specs
-        assert {k.name for k in drag.knobs} == {"timestep_fraction", "speed_sqrt_gd"}
-        assert [k.name for k in slider.knobs] == ["timestep_fraction"]
-        assert {k.name for k in tilt.knobs} == {"timestep_fraction", "rate_deg_s",
-                                                "theta_start_deg", "young_pa", "restitution",
-                                                "rolling_friction", "depth_d", "width_d"}
-        assert {k.name for k in point_load.knobs} == {"timestep_fraction", "p_star_rate",
-                                                      "n_disks"}
+        # every quantity: the time step and the skin; the 3D beds: stiffness, restitution and
+        # depth too; plus each scene's own rate and size
+        common = {"timestep_fraction", "skin_d"}
+        bed3d = common | {"young_pa", "restitution", "depth_d"}
+        assert {k.name for k in drag.knobs} == bed3d | {"speed_sqrt_gd"}
+        assert {k.name for k in slider.knobs} == bed3d
+        assert {k.name for k in tilt.knobs} == bed3d | {"rate_deg_s", "theta_start_deg",
+                                                        "rolling_friction", "width_d"}
+        assert {k.name for k in point_load.knobs} == common | {"p_star_rate", "n_disks"}
         layer = point_load.params(0, point_load.knobs[2], 4000)  # the paper's layer
         assert layer.width_d == sk.PAPER_WIDTH_D
 

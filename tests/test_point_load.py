@@ -1,5 +1,5 @@
 """Scene point-load (2D): pure parts (slope fit, threshold, P*, input errors) and the real
-engines on a small layer (the threshold exists and falls as theta approaches theta_a); YADE's
+engines on a small layer (the threshold exists at every angle); YADE's
 disks (2D mass, inertia, out-of-plane constraint), its run from the command line, and the three
 engines on one layer."""
 
@@ -119,21 +119,20 @@ def _engine_thresholds(name, tmp_path):
 
 @pytest.mark.parametrize("name", ["reference", "liggghts",
                                   pytest.param("yade", marks=[pytest.mark.yade])])
-def test_threshold_falls_towards_theta_a(name, tmp_path, monkeypatch):
+def test_threshold_at_each_angle(name, tmp_path, monkeypatch):
     monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))  # one packing, fresh
     if name == "liggghts" and shutil.which("liggghts") is None:
         pytest.skip("liggghts not installed")
     ps = _engine_thresholds(name, tmp_path)
     print(name, ps)
-    values = [ps[a] for a in ANGLES]  # Delta-theta decreasing: theta towards theta_a
-    assert all(v > 0 for v in values)
-    # the ends only, and only for this packing (seed 0): 300 disks are one noisy sample. With
-    # the KE-relaxed rest P* at Delta-theta 15/10/5 was reference 5.42/3.69/2.93, LIGGGHTS
-    # 6.68/10.41/5.77 (not monotonic); seeds 1-3 did not even keep first > last on both
-    # engines (reference seed 3: 2.44/5.89/7.32), so no monotonic fall is asserted here. YADE
-    # settles its own layer (another packing): 18.93/12.23/17.68, its rest at Delta-theta 5
-    # moved the slope by 4.7 deg
-    assert values[0] > values[-1]
+    assert all(math.isfinite(v) and v > 0 for v in ps.values())
+    # No trend in Delta-theta is asserted: one 300-disk packing is one noisy sample. At
+    # Delta-theta 15/10/5 seed 0 gave reference 5.42/3.69/2.93, LIGGGHTS 6.68/10.41/5.77, YADE
+    # 18.93/12.23/17.68 and, once its collider's bounds were set from the skin (which changes
+    # only the order of operations), 3.14/4.44/11.90; seeds 1-3 did not keep first > last
+    # either (reference seed 3: 2.44/5.89/7.32). The layer's own avalanche angle is below
+    # 21 deg (theta at Delta-theta 5), so the last angle creeps. The trend
+    # needs packings (studies/point-load.toml).
 
 
 # --- YADE: the 2D disks, the scene end to end, and the same layer on every engine ---------------

@@ -83,6 +83,12 @@ TILT_BASE = dict(length_d=8.0, width_d=6.0, depth_d=4.0)
 # turns, and closer to theta_a it would creep into the load stage.
 POINT_BASE = dict(n_disks=300, width_d=layer_width_d(300), delta_theta_deg=10.0)
 
+# the skin changes only the cost (the pair lists are exact at any skin): its reference is the
+# default, and a value that moves the quantity shows the runs' own chaos, not an error
+SKIN_KNOB = Knob("skin_d", (0.1, 0.25, 0.5, 1.0), 0.25, paired=True)
+# the skin changes only the cost (the pair lists are exact at any skin): its reference is the
+# default, and a value that moves the quantity shows the runs' own chaos, not an error
+SKIN_KNOB = Knob("skin_d", (0.1, 0.25, 0.5, 1.0), 0.25, paired=True)
 TILT_KNOBS = (
     Knob("timestep_fraction", (0.3, 0.2, 0.1, 0.05), 0.05, paired=True),
     Knob("rate_deg_s", (40.0, 20.0, 10.0, 5.0), 5.0, paired=True),
@@ -95,15 +101,17 @@ TILT_KNOBS = (
     Knob("rolling_friction", (0.0, 0.05, 0.1), 0.1, paired=False),
     Knob("depth_d", (3.0, 4.0, 6.0), 6.0, paired=False),
     Knob("width_d", (4.0, 6.0, 9.0), 9.0, paired=False),
+    SKIN_KNOB,
 )
 POINT_KNOBS = (
     Knob("timestep_fraction", (0.3, 0.2, 0.1, 0.05), 0.05, paired=True),
     Knob("p_star_rate", (80.0, 40.0, 20.0, 10.0), 10.0, paired=True),
     Knob("n_disks", (150, 300, 600), 600, paired=False, coupled=_width),
+    SKIN_KNOB,
 )
 
 # Drag mu and the slider's travel: the small beds of the scene tests (6 mm grains, 8 x 6 x 3 d
-# and 12 x 8 x 3 d, Sigma* = 9), the paired knobs only. The drag is fast (0.2 sqrt(g d), the
+# and 12 x 8 x 3 d, Sigma* = 9, E = 5e6 Pa). The drag is fast (0.2 sqrt(g d), the
 # plate travels 3.5 d); the slider sits 3 deg below an input theta_a of 30 deg, where on these
 # beds it stops after a few d on some packings and slides past l* = 10 d on others, so its
 # travel (capped at l*) has a large spread between packings.
@@ -113,9 +121,16 @@ DRAG_BASE = dict(length_d=8.0, width_d=6.0, depth_d=3.0, diameter_m=6e-3, young_
 SLIDER_BASE = dict(length_d=12.0, width_d=8.0, depth_d=3.0, diameter_m=6e-3, young_pa=5e6,
                    sigma_star=9.0, max_time_s=0.5, theta_a_deg=30.0)
 DT_KNOB = Knob("timestep_fraction", (0.3, 0.2, 0.1, 0.05), 0.05, paired=True)
-DRAG_KNOBS = (DT_KNOB, Knob("speed_sqrt_gd", (0.4, 0.2, 0.1), 0.1, paired=True))
+# the bed knobs (new packing per value) of both: stiffness up to 2e7 Pa (the overlap rule's
+# side), restitution as sensitivity, a deeper bed
+BED_KNOBS = (Knob("young_pa", (2e6, 5e6, 2e7), 2e7, paired=False),
+             Knob("restitution", (0.3, 0.5, 0.7), 0.5, paired=False),
+             Knob("depth_d", (3.0, 4.5, 6.0), 6.0, paired=False))
+DRAG_KNOBS = (DT_KNOB, Knob("speed_sqrt_gd", (0.4, 0.2, 0.1), 0.1, paired=True), *BED_KNOBS,
+              SKIN_KNOB)
 # the slider's travel had not converged at 0.05 on 2 of 4 packings: one step finer
-SLIDER_KNOBS = (Knob("timestep_fraction", (0.3, 0.2, 0.1, 0.05, 0.025), 0.025, paired=True),)
+SLIDER_KNOBS = (Knob("timestep_fraction", (0.3, 0.2, 0.1, 0.05, 0.025), 0.025, paired=True),
+                *BED_KNOBS, SKIN_KNOB)
 
 # Quick configuration (the test): tiny beds of soft 6 mm grains (theta_a ~40 deg on 65
 # grains, hence the high give-up angle), a later start and a faster tilt, coarse steps, two

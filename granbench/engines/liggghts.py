@@ -125,17 +125,17 @@ def _domain(ctx: dict[str, Any]) -> dict[str, Any]:
         walls = ctx["lateral"] == "walls"
         dom_lo = [lo[0] - d, lo[1] - d] if walls else [0.0, 0.0]
         dom_hi = [hi[0] + d, hi[1] + d] if walls else [float(ctx["lx"]), float(ctx["ly"])]
-        # a packed bed: bins, spatial sort, and a skin falling grains cross in tens of steps
+        # a packed bed: bins, spatial sort, the scene's skin (GrainParams.skin_d)
         return {"lig_dom_lo": dom_lo + [lo[2] - d], "lig_dom_hi": dom_hi + [hi[2] + d],
                 "lig_boundary": ["f", "f", "f"] if walls else ["p", "p", "f"],
-                "lig_neighbor": "bin", "lig_sort": True, "lig_skin": 0.25 * d}
+                "lig_neighbor": "bin", "lig_sort": True, "lig_skin": float(ctx["skin"])}
     if case in ("point_bed", "point_load"):
         # 2D (render remapped box_lo/hi to LIGGGHTS' x-y plane): walls x and y, z periodic
         # and thin (the disks sit at z = 0)
         d = 2.0 * float(ctx["radius"])
         return {"lig_dom_lo": [lo[0] - d, lo[1] - d, -d], "lig_dom_hi": [hi[0] + d, hi[1] + d, d],
                 "lig_boundary": ["f", "f", "p"], "lig_neighbor": "bin", "lig_sort": True,
-                "lig_skin": 0.25 * d}
+                "lig_skin": float(ctx["skin"])}
     if case == "gas":
         lbox = float(ctx["lbox"])
         return {"lig_dom_lo": [0.0] * 3, "lig_dom_hi": [lbox] * 3, "lig_boundary": ["p"] * 3,

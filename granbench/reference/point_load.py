@@ -49,8 +49,7 @@ def _build(ctx: dict[str, Any], deck_dir: Path, gravity: np.ndarray
              PlaneWall(np.array([lx, 0.0]), np.array([-1.0, 0.0]), wall_law)]
     lo, hi = list(map(float, ctx["box_lo"])), list(map(float, ctx["box_hi"]))
     dt = cases.choose_dt(ctx, p, pair_law, walls, 0.0)
-    # a wide skin: falling grains cross it in a few steps; in a bed extra candidates are cheap
-    skin = float(ctx.get("skin", 0.4 * float(p.radius.min())))
+    skin = float(cases.get(ctx, "skin"))  # GrainParams.skin_d
     sim = Simulation(p, pair_law, dt, walls=walls, gravity=gravity, box_lo=[lo[0], lo[2]],
                      box_hi=[hi[0], hi[2]], skin=skin, ke_max=float(ctx["ke_max"]))
     return sim, g

@@ -70,9 +70,7 @@ def build(ctx: dict[str, Any], deck_dir: Path, gravity, natoms_key: str = "natom
     if periodic[0]:
         box_lo[:2], box_hi[:2] = [0.0, 0.0], [lx, ly]  # the periodic cell
     dt = cases.choose_dt(ctx, p, pair_law, walls, 0.0)
-    # a wide skin: falling grains cross it in a few steps, and in a bed the extra candidate
-    # pairs cost less than frequent rebuilds
-    skin = float(ctx.get("skin", 0.4 * float(p.radius.min())))
+    skin = float(cases.get(ctx, "skin"))  # GrainParams.skin_d
     sim = Simulation(p, pair_law, dt, walls=walls, gravity=gravity, box_lo=box_lo,
                      box_hi=box_hi, periodic=periodic, skin=skin, ke_max=float(ctx["ke_max"]))
     return SceneSetup(sim, grains, int(ctx["steps"]), max(1, int(ctx["check_every"])))

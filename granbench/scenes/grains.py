@@ -43,6 +43,12 @@ class GrainParams:
     # (t_c/20 for impacts at sqrt(g d) on the default beads); 0.3 is the trusted limit
     timestep_fraction: float = param(0.2, "dt / Rayleigh time step of the smallest grain",
                                      lo=1e-4, hi=0.3)
+    # 0.25: LIGGGHTS' cost is flat from 0.1 to 0.5 d and 1.33x at 1 d (bench/skips_bench.py);
+    # the pair lists are exact at any skin, only the cost changes
+    skin_d: float = param(0.25, "neighbour-list skin: pairs closer than contact + skin are "
+                          "listed, the list is rebuilt when a grain has moved skin/2 (LIGGGHTS "
+                          "neighbor, YADE verletDist = skin/2 per bound, the reference's list)",
+                          unit="d", lo=0.02, hi=2.0)
     seed: int = param(0, "packing number (0, 1, 2, ...)", lo=0, hi=100000)
 
     @property
@@ -74,5 +80,6 @@ class GrainParams:
             "rolling_friction": self.rolling_friction, "wall_young": self.young_pa,
             "wall_poisson": self.poisson, "hooke_kn": kn, "hooke_kn_wall": 2 * kn,
             "char_velocity": v_char, "gravity": GRAVITY, "dt": self.dt,
+            "skin": self.skin_d * self.diameter_m,
             "seed": engine_seed(self.seed),
         }

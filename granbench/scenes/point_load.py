@@ -130,7 +130,8 @@ class PointLoadParams(GrainParams):
 
 BED_FIELDS = ("diameter_m", "polydispersity", "density_kg_m3", "young_pa", "poisson",
               "restitution", "friction", "rolling_friction", "model", "timestep_fraction",
-              "seed", "n_disks", "width_d", "thickness_d", "settle_ke_ratio", "max_settle_s")
+              "skin_d", "seed", "n_disks", "width_d", "thickness_d", "settle_ke_ratio",
+              "max_settle_s")
 
 
 def disk_mass(r: float | np.ndarray, p: PointLoadParams) -> float | np.ndarray:
