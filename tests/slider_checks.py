@@ -60,5 +60,5 @@ def check_glued(s: dict, series: pd.DataFrame, p: SliderParams, outcome: str) ->
         assert series.x.iloc[-1] > p.lx and series.time.iloc[-1] < p.max_time_s
         assert (series.x.diff().dropna() > -0.1 * p.diameter_m).all()  # no jump back by lx
     else:
-        # on glued grains nothing jitters: the speed criterion ends the run early
+        # on glued grains nothing moves: the stop criterion ends the run early
         assert s["distance_d"] < 3.0 and series.time.iloc[-1] < p.max_time_s - p.stop_time_s

@@ -133,6 +133,8 @@ def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> N
     s = r.summary
     assert s["theta_deg"] == pytest.approx(10.0) and s["outcome"] == "stopped"
     assert 0.0 <= s["distance_d"] < p.l_star
+    # it rattles in place: the stop criterion (a displacement over stop_time) ends the run early
+    assert r.tables["series"].time.iloc[-1] < p.max_time_s - p.stop_time_s
     # the 19x-dense plate (P* = 5) presses into the soft bed: a track, but less than a grain
     assert 0.0 < s["track_depth_m"] < p.diameter_m
     check_series(r.tables["series"], p)

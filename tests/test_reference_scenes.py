@@ -84,7 +84,7 @@ def test_tilt_avalanche_angle_is_deterministic(cache, monkeypatch):
 # The LIGGGHTS/YADE slider tests' small case: 12 x 8 d, ~380 grains (depth 4 d), a 81-sphere
 # Sigma* = 9 plate, 0.5 s at most. One bed for every slider test (theta, P* and friction are
 # not bed parameters: the same bed key); preparing it takes ~25 s, a run on glued grains 3-6 s,
-# the free heavy plate ~13 s (it runs to max_time: see below).
+# the free heavy plate a few s (it stops early: see below).
 SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6,
               sigma_star=9.0, max_time_s=0.5)
 
@@ -108,9 +108,11 @@ def test_heavy_slider_stops_on_a_gentle_slope(shared, tmp_path):
     print(f"heavy slider: {s['outcome']} after {s['distance_d']:.2f} d, track "
           f"{s['track_depth_m'] / p.diameter_m:.2f} d, {r.run.wall_s:.1f} s")
     assert s["theta_deg"] == pytest.approx(10.0) and s["outcome"] == "stopped"
-    # measured: 0.73 d, then it rattles in place with the bed's grains (never held below the
-    # stop speed for stop_time: the run ends at max_time, as in LIGGGHTS and YADE)
+    # measured: 0.73 d, then it rattles in place with the bed's grains: its speed stays above
+    # the stop speed, its position does not move, so the stop criterion (a displacement over
+    # stop_time) ends the run before max_time
     assert 0.0 <= s["distance_d"] < 2.0
+    assert r.tables["series"].time.iloc[-1] < p.max_time_s - p.stop_time_s
     # the 19x-dense plate (P* = 5) presses into the soft bed: a track (0.35 d), less than a grain
     assert 0.0 < s["track_depth_m"] < p.diameter_m
     check_series(r.tables["series"], p)

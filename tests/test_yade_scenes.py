@@ -135,9 +135,10 @@ def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> N
     assert r.run.ok, r.run.message + "\n" + r.run.log_tail
     s = r.summary
     assert s["theta_deg"] == pytest.approx(10.0) and s["outcome"] == "stopped"
-    # measured: 0.48 d, then it rattles in place at ~0.3 mm/s (the speed criterion's 0.3 mm/s
-    # is not held for 0.05 s, so it runs to max_time)
+    # measured: 0.48 d, then it rattles in place at ~0.3 mm/s, above the stop speed, without
+    # moving: the stop criterion (a displacement over stop_time) ends the run before max_time
     assert 0.0 <= s["distance_d"] < 2.0
+    assert r.tables["series"].time.iloc[-1] < p.max_time_s - p.stop_time_s
     # the 19x-dense plate (P* = 5) presses into the soft bed: a track (0.3 d), less than a grain
     assert 0.0 < s["track_depth_m"] < p.diameter_m
     check_series(r.tables["series"], p)

@@ -35,7 +35,7 @@ from granbench.reference.simulation import Outcome, Simulation
 
 REQUIRED = ("n_grains", "slider_file", "slider_mass", "slider_friction", "slider_x0",
             "slider_y0", "slider_z0", "relax_steps", "sample_every", "slide_limit",
-            "stop_speed", "stop_steps")
+            "stop_distance", "stop_steps")
 GRAIN, PLATE = 0, 1  # particle kinds for the pair friction table
 
 
@@ -137,11 +137,13 @@ def run_slider(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, 
 
     follow = int(ctx["steps"]) - relax_steps
     sample_every = max(1, int(ctx["sample_every"]))
-    slide_limit, stop_speed = float(ctx["slide_limit"]), float(ctx["stop_speed"])
+    slide_limit, stop_distance = float(ctx["slide_limit"]), float(ctx["stop_distance"])
     stop_steps = int(ctx["stop_steps"])
     rows = [sample()]
     x_start = rows[0][1]
-    last_fast = 0  # the last sampled step with speed >= stop_speed (creation counts)
+    # the anchor: where and when the plate last moved more than stop_distance from the previous
+    # one (creation counts); stopped once it stayed that close to it for stop_steps steps
+    anchor, anchor_step = np.array(rows[0][1:4]), 0
     outcome = Outcome("ok", "", relax_steps + follow)
     for s in range(1, follow + 1):
         reason = scenes.step_checked(sim)
@@ -157,9 +159,10 @@ def run_slider(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, 
         if rows[-1][1] - x_start >= slide_limit:
             outcome = Outcome("ok", f"slid at step {relax_steps + s}", relax_steps + s)
             break
-        if math.sqrt(float(body.vel @ body.vel)) >= stop_speed:
-            last_fast = s
-        elif s - last_fast >= stop_steps:
+        pos = np.array(rows[-1][1:4])
+        if float((pos - anchor) @ (pos - anchor)) > stop_distance**2:
+            anchor, anchor_step = pos, s
+        elif s - anchor_step >= stop_steps:
             outcome = Outcome("ok", f"stopped at step {relax_steps + s}", relax_steps + s)
             break
     return outcome, {"series": pd.DataFrame(rows, columns=list(SERIES))}

@@ -15,8 +15,10 @@ A sole of touching d/2 spheres was tried first: the grain tops nest between its 
 plate stopped on glued grains up to 45 deg.
 
 The deck tilts gravity to theta at once, lets the bed relax for `relax_s`, places the slider
-at rest `gap_d` d above the highest grain under it, and follows it until it stops (speed below
-`stop_speed_d_s` d/s for `stop_time_s`) or has slid `l_star` d down the slope.
+at rest `gap_d` d above the highest grain under it, and follows it until it stops (it stays
+within `stop_speed_d_s` x `stop_time_s` d of one point for `stop_time_s`: a mean speed below
+`stop_speed_d_s` d/s, which the contact jitter of a resting plate does not reset) or has slid
+`l_star` d down the slope.
 """
 
 from __future__ import annotations
@@ -71,9 +73,10 @@ class SliderParams(BedParams, PlateSize):
                                 hi=1.0)
     l_star: float = param(10.0, "slid when the slider moved this far down-slope (in d)",
                           lo=0.1, hi=1e4)
-    stop_speed_d_s: float = param(0.05, "stopped below this speed (in d per second)", lo=1e-6,
-                                  hi=100.0)
-    stop_time_s: float = param(0.05, "... held for this long", unit="s", lo=1e-4, hi=10.0)
+    stop_speed_d_s: float = param(0.05, "stopped once its mean speed over stop_time_s stayed "
+                                  "below this (it moved less than stop_speed x stop_time from "
+                                  "where it was), in d per second", lo=1e-6, hi=100.0)
+    stop_time_s: float = param(0.05, "... for this long", unit="s", lo=1e-4, hi=10.0)
     relax_s: float = param(0.05, "bed relaxation at theta before deposition", unit="s",
                            lo=0.0, hi=10.0)
     max_time_s: float = param(3.0, "longest followed time", unit="s", lo=1e-3, hi=100.0)
@@ -157,7 +160,8 @@ def slider_context(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> dict
         "slider_z0": z0, "slider_radius": r_s, "n_slider": len(plate),
         "relax_steps": steps_relax, "steps": steps, "sample_every": sample,
         "check_every": sample, "slide_limit": p.l_star * d,
-        "stop_speed": p.stop_speed_d_s * d, "stop_steps": math.ceil(p.stop_time_s / p.dt),
+        "stop_distance": p.stop_speed_d_s * d * p.stop_time_s,
+        "stop_steps": math.ceil(p.stop_time_s / p.dt),
         "ke_max": (len(bed) * m_g + p.mass_kg) * v_free**2 + 1e-300,
         "box_lo": [-d if walls else -1e9, -d if walls else -1e9, -d],
         "box_hi": [p.lx + d if walls else 1e9, p.ly + d if walls else 1e9, lz + 50 * d],
