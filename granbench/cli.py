@@ -52,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="override a parameter (repeatable); see `granbench params SCENE`")
     rs.add_argument("--seed", type=int, help="packing number (same as --set seed=N)")
     rs.add_argument("--timeout", type=float, default=3600.0, help="wall-clock limit per run [s]")
+    rs.add_argument("--nprocs", type=int, default=1, help="processes per engine run: LIGGGHTS "
+                    "MPI ranks (mpirun), YADE threads; the reference runs on one core")
     rs.add_argument("-o", "--out", required=True, type=Path, help="output directory")
 
     pa = sub.add_parser("params", help="list a case's parameters, units and allowed ranges")
@@ -69,6 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--retry-failed", action="store_true", help="run failed runs again")
     st.add_argument("--dry-run", action="store_true", help="validate and list, run nothing")
     st.add_argument("--timeout", type=float, default=3600.0, help="wall-clock limit per run [s]")
+    st.add_argument("--nprocs", type=int, help="processes per run (default: the study's "
+                    "`nprocs`, else 1); local workers default to the cores / nprocs")
 
     ss = sub.add_parser("status", help="done / failed / pending counts of a study directory")
     ss.add_argument("dir", type=Path)
@@ -142,7 +146,9 @@ def cmd_run_scene(args) -> int:
         overrides["seed"] = str(args.seed)
     params = catalog.params_for(args.scene, overrides)
     eng = get_engine(args.engine)
-    result = run_scene(args.scene, eng, params, _mkdir(args.out), args.timeout)
+    eng.check_nprocs(args.nprocs)
+    result = run_scene(args.scene, eng, params, _mkdir(args.out), args.timeout,
+                       nprocs=args.nprocs)
     path = write_result(result, args.out)
     for key, value in result.summary.items():
         print(f"{key:20s} {value}")
@@ -196,7 +202,7 @@ def cmd_verify(args) -> int:
 def cmd_run(args) -> int:
     from granbench.study import execute, spec
 
-    study = spec.load(args.study, engine=args.engine, out=args.out)
+    study = spec.load(args.study, engine=args.engine, out=args.out, nprocs=args.nprocs)
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", f"expected an integer >= 1, got {args.workers}")
     n = len(study.points())

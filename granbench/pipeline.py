@@ -22,6 +22,7 @@ def run_case(engine: Engine, case: str, context: dict[str, Any], rundir: Path,
              inputs: dict[str, pd.DataFrame] | None = None
              ) -> tuple[RunResult, dict[str, pd.DataFrame]]:
     """`inputs` are tables the deck reads (written by the engine adapter before rendering)."""
+    engine.check_nprocs(nprocs)
     rundir = Path(rundir)
     rundir.mkdir(parents=True, exist_ok=True)
     base = dict(engine=engine.name, case=case, rundir=str(rundir), params=params or {})

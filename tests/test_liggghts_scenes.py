@@ -126,6 +126,17 @@ def shared(slider_cache: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return slider_cache
 
 
+def test_tilt_on_two_mpi_ranks(cache: Path, tmp_path: Path) -> None:
+    # mpirun comes with the Debian package (liggghts depends on mpi-default-bin)
+    p = small()
+    serial = run_scene("tilt", ENGINE, p, tmp_path / "one", timeout_s=300)
+    two = run_scene("tilt", ENGINE, p, tmp_path / "two", timeout_s=300, nprocs=2)
+    assert two.run.ok, two.run.message + "\n" + two.run.log_tail
+    assert "on 2 procs" in two.run.log_tail and two.summary["bed_reused"]
+    # the same bed and physics: splitting the box in x changes the round-off only
+    assert two.summary["theta_a_deg"] == pytest.approx(serial.summary["theta_a_deg"], abs=1.0)
+
+
 def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> None:
     p = SliderParams(**SLIDER, theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0)
     r = run_scene("slider", ENGINE, p, tmp_path, timeout_s=300)

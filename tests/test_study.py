@@ -57,6 +57,11 @@ def write(tmp_path: Path, text: str) -> Path:
     (("delta_theta_deg = [3.0]\np_star = [0.2, 5.0]", ""), "s.toml: grid: empty grid"),
     (("young_pa = 5.0e6", "yung_pa = 5.0e6"), "s.toml: fixed.yung_pa: not a slider parameter"),
     (("delta_theta_deg = [3.0]", "delta_theta_deg = [30.0]"), "s.toml: delta_theta_deg: theta"),
+    (("repeats = 2", "repeats = 2\nnprocs = 0"), "s.toml: study.nprocs: 0; allowed: an integer "
+     "in [1, 1024]"),
+    (("repeats = 2", "repeats = 2\nnprocs = \"2\""), "s.toml: study.nprocs: '2'; allowed"),
+    (("engine = \"liggghts\"\nrepeats = 2", "engine = \"reference\"\nrepeats = 2\nnprocs = 2"),
+     "s.toml: study.nprocs: 2 for reference, which runs on one core; allowed: 1"),
 ])
 def test_bad_study_files(tmp_path, change, words):
     path = write(tmp_path, TINY.replace(*change))
@@ -117,13 +122,15 @@ def test_resume_after_kill_and_lock(tmp_path):
         p = run_cli(["run", str(study), "--out", str(out)], tmp_path)
         _, err = p.communicate(timeout=60)
         assert p.returncode == 2 and "locked" in err
-    p = run_cli(["run", str(study), "--out", str(out)], tmp_path)
+    # resumed on 2 MPI ranks per run, one worker (2 cores / 2): the runs left are run so
+    p = run_cli(["run", str(study), "--out", str(out), "--nprocs", "2"], tmp_path)
     stdout, err = p.communicate(timeout=300)
     assert p.returncode == 0, err
     records = Store(out).records()
     assert len(records) == 4 and len({r["id"] for r in records}) == 4  # 2 points x 2 packings
     # nothing finished was lost or redone
     assert all((out / "records" / n).stat().st_mtime_ns == t for n, t in before.items())
+    assert {r["nprocs"] for r in records if f"{r['id']}.json" not in before} == {2}
     with h5py.File(out / "study.h5") as h5:
         assert len(h5["records"]) == 4 and len(h5["slider"]["status"]) == 4
     status = run_cli(["status", str(out)], tmp_path)

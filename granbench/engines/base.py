@@ -25,10 +25,12 @@ from typing import Any
 
 import pandas as pd
 
+from granbench.errors import InputError
 from granbench.render import write_deck
 from granbench.resources import descriptors_dir
 from granbench.runner import ProcessOutcome, RunStatus, classify, execute, tail
 
+MAX_PROCS = 1024  # processes (MPI ranks) or threads per run
 
 @dataclass(frozen=True)
 class Descriptor:
@@ -116,6 +118,21 @@ class Engine(ABC):
             write_table(rundir / f"{name}.txt", table)
 
     # --- run -------------------------------------------------------------------------------
+    def check_nprocs(self, nprocs: int) -> None:
+        """Refuse a process count this engine cannot run, before anything is rendered."""
+        if isinstance(nprocs, bool) or not isinstance(nprocs, int) or not 1 <= nprocs <= MAX_PROCS:
+            raise InputError("nprocs", f"{nprocs!r}; allowed: an integer in [1, {MAX_PROCS}]")
+        if nprocs == 1:
+            return
+        line = self.descriptor.parallel
+        if not line:
+            raise InputError("nprocs", f"{nprocs} for {self.name}, which runs on one core; "
+                             "allowed: 1")
+        launcher = line[0]
+        if "{" not in launcher and shutil.which(launcher) is None:
+            raise InputError("nprocs", f"{nprocs} needs {launcher}, which is not installed; "
+                             "allowed: 1 here")
+
     def command(self, found: Found, deck: Path, nprocs: int = 1) -> list[str]:
         """argv from the descriptor's serial/parallel launch lines."""
         d = self.descriptor

@@ -247,8 +247,8 @@ def _bed_key(p: PointLoadParams, engine: str, version: str) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
-def prepare_layer(engine: Engine, p: PointLoadParams, outdir: Path, timeout_s: float
-                  ) -> SceneResult:
+def prepare_layer(engine: Engine, p: PointLoadParams, outdir: Path, timeout_s: float,
+                  nprocs: int = 1) -> SceneResult:
     """Pour and settle the 2D layer (or reuse it from <cache>/beds/point-<key>.csv)."""
     found = engine.find()
     version = found.version if found else ""
@@ -259,7 +259,8 @@ def prepare_layer(engine: Engine, p: PointLoadParams, outdir: Path, timeout_s: f
         return SceneResult("point_bed", run, {"reused": True}, {"bed": pd.read_csv(path)})
     grains = initial_disks(p)
     run, tables = run_case(engine, "point_bed", bed_context(p, grains), outdir / "bed",
-                           timeout_s, params=dataclasses.asdict(p), inputs={"grains": grains})
+                           timeout_s, nprocs, params=dataclasses.asdict(p),
+                           inputs={"grains": grains})
     if not run.ok:
         return SceneResult("point_bed", run)
     bed = tables["grains"].assign(y=0.0, frozen=False)[["id", "x", "y", "z", "radius",
@@ -269,15 +270,15 @@ def prepare_layer(engine: Engine, p: PointLoadParams, outdir: Path, timeout_s: f
 
 
 def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
-                   timeout_s: float = 3600.0, prepared: SceneResult | None = None
-                   ) -> SceneResult:
+                   timeout_s: float = 3600.0, prepared: SceneResult | None = None,
+                   nprocs: int = 1) -> SceneResult:
     """Prepared layer -> surface and load grains -> tilted, loaded run -> threshold, P*.
     `prepared`: a layer from prepare_layer to load instead of the one p's own layer fields
     give (the same packing under another time step or loading rate)."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     if prepared is None:
-        prepared = prepare_layer(engine, p, outdir, timeout_s)
+        prepared = prepare_layer(engine, p, outdir, timeout_s, nprocs)
     if not prepared.run.ok:
         return prepared
     bed = prepared.tables["bed"]
@@ -285,7 +286,7 @@ def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
     load_ids = choose_load(surface, p.lx, p.n_loaded)
     fit_ids = [int(i) for i in surface.id if int(i) not in set(load_ids)]
     ctx = load_context(p, bed, load_ids, fit_ids)
-    run, tables = run_case(engine, "point_load", ctx, outdir / "load", timeout_s,
+    run, tables = run_case(engine, "point_load", ctx, outdir / "load", timeout_s, nprocs,
                            params=dataclasses.asdict(p), inputs={"grains": bed})
     if not run.ok:
         return SceneResult("point_load", run)

@@ -62,9 +62,10 @@ def publish_csv(table: pd.DataFrame, path: Path) -> None:
     tmp.replace(path)
 
 
-def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s: float
-                ) -> SceneResult:
-    """Run the bed scene (or load it from the cache) and return the prepared bed."""
+def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s: float,
+                nprocs: int = 1) -> SceneResult:
+    """Run the bed scene (or load it from the cache) and return the prepared bed. `nprocs`:
+    processes (LIGGGHTS MPI ranks) or threads (YADE) per engine run."""
     p = _bed_only(p)
     found = engine.find()
     version = found.version if found else ""
@@ -77,7 +78,7 @@ def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s:
                         str(path))
         return SceneResult("bed", run, {**info, "reused": True}, {"bed": bed})
     ctx = bed_scene.bed_context(p, grains)
-    run, tables = run_case(engine, "bed", ctx, outdir / "bed", timeout_s,
+    run, tables = run_case(engine, "bed", ctx, outdir / "bed", timeout_s, nprocs,
                            params=dataclasses.asdict(p), inputs={"grains": grains})
     if not run.ok:
         return SceneResult("bed", run)
@@ -85,7 +86,8 @@ def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s:
     bed = bed_scene.level_bed(p, settled)
     if p.relax_s > 0:
         run, relaxed = run_case(engine, "bed", bed_scene.relax_context(p, bed),
-                                outdir / "bed-relax", timeout_s, params=dataclasses.asdict(p),
+                                outdir / "bed-relax", timeout_s, nprocs,
+                                params=dataclasses.asdict(p),
                                 inputs={"grains": bed})
         if not run.ok:
             return SceneResult("bed", run)
@@ -97,28 +99,30 @@ def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s:
 
 
 def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float = 3600.0,
-              prepared: SceneResult | None = None) -> SceneResult:
+              prepared: SceneResult | None = None, nprocs: int = 1) -> SceneResult:
     """`prepared`: a bed (prepare_bed) or, for point-load, a layer (prepare_layer) to start
     from instead of the one p's own bed parameters give, so that a knob of the later stage
-    (its time step, the tilt or loading rate) can be varied on the same packing."""
+    (its time step, the tilt or loading rate) can be varied on the same packing. `nprocs`:
+    processes or threads per engine run (prepare_bed)."""
+    engine.check_nprocs(nprocs)
     outdir.mkdir(parents=True, exist_ok=True)
     if scene == "point-load":  # a 2D layer of its own, not a prepared 3D bed
         from granbench.scenes.point_load import run_point_load
 
-        return run_point_load(engine, p, outdir, timeout_s, prepared=prepared)
+        return run_point_load(engine, p, outdir, timeout_s, prepared=prepared, nprocs=nprocs)
     if prepared is None:
-        prepared = prepare_bed(engine, p, outdir, timeout_s)
+        prepared = prepare_bed(engine, p, outdir, timeout_s, nprocs)
     if scene == "bed" or not prepared.run.ok:
         return prepared
     bed = prepared.tables["bed"]
     surface = prepared.summary["surface_height_m"]
     if scene == "slider":
-        return _run_slider(engine, p, bed, surface, prepared, outdir, timeout_s)
+        return _run_slider(engine, p, bed, surface, prepared, outdir, timeout_s, nprocs)
     if scene == "drag":
-        return _run_drag(engine, p, bed, surface, prepared, outdir, timeout_s)
+        return _run_drag(engine, p, bed, surface, prepared, outdir, timeout_s, nprocs)
     grains = tilt_scene.mark_surface(bed, surface, p.diameter_m)
     ctx = tilt_scene.tilt_context(p, grains)
-    run, tables = run_case(engine, "tilt", ctx, outdir / "tilt", timeout_s,
+    run, tables = run_case(engine, "tilt", ctx, outdir / "tilt", timeout_s, nprocs,
                            params=dataclasses.asdict(p), inputs={"grains": grains})
     if not run.ok:
         return SceneResult("tilt", run)
@@ -130,13 +134,13 @@ def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float
 
 
 def _run_slider(engine: Engine, p: slider_scene.SliderParams, bed: pd.DataFrame,
-                surface: float, prepared: SceneResult, outdir: Path, timeout_s: float
-                ) -> SceneResult:
+                surface: float, prepared: SceneResult, outdir: Path, timeout_s: float,
+                nprocs: int) -> SceneResult:
     if p.glued:
         bed = bed.assign(frozen=True)
     ctx = slider_scene.slider_context(p, bed, surface)
     inputs = {"grains": bed, "slider": slider_scene.slider_spheres(p)}
-    run, tables = run_case(engine, "slider", ctx, outdir / "slider", timeout_s,
+    run, tables = run_case(engine, "slider", ctx, outdir / "slider", timeout_s, nprocs,
                            params=dataclasses.asdict(p), inputs=inputs)
     if not run.ok:
         return SceneResult("slider", run)
@@ -146,10 +150,11 @@ def _run_slider(engine: Engine, p: slider_scene.SliderParams, bed: pd.DataFrame,
 
 
 def _run_drag(engine: Engine, p: drag_scene.DragParams, bed: pd.DataFrame, surface: float,
-              prepared: SceneResult, outdir: Path, timeout_s: float) -> SceneResult:
+              prepared: SceneResult, outdir: Path, timeout_s: float, nprocs: int
+              ) -> SceneResult:
     ctx = drag_scene.drag_context(p, bed, surface)
     inputs = {"grains": bed, "slider": slider_scene.slider_spheres(p)}
-    run, tables = run_case(engine, "drag", ctx, outdir / "drag", timeout_s,
+    run, tables = run_case(engine, "drag", ctx, outdir / "drag", timeout_s, nprocs,
                            params=dataclasses.asdict(p), inputs=inputs)
     if not run.ok:
         return SceneResult("drag", run)

@@ -87,14 +87,16 @@ def _local_version(engine: str) -> str | None:
     return engine_versions([engine])[engine]
 
 
-def run_task(task: Task, workroot: str, timeout_s: float) -> dict[str, Any]:
-    """One run, wherever the pool puts it; returns its record (the caller stores it). The run
-    directory is GRANBENCH_WORKDIR/<id> when that is set where the run executes, else
-    workroot/<id> (the study directory's work/)."""
+def run_task(task: Task, workroot: str, timeout_s: float, nprocs: int = 1
+             ) -> dict[str, Any]:
+    """One run, wherever the pool puts it, with `nprocs` processes; returns its record (the
+    caller stores it). The run directory is GRANBENCH_WORKDIR/<id> when that is set where the
+    run executes, else workroot/<id> (the study directory's work/)."""
     engine = get_engine(task.engine)
     t0 = time.perf_counter()
     base = {"id": task.id, "kind": task.kind, "engine": engine.name, "point": task.point,
-            "params": dataclasses.asdict(task.params), "host": socket.gethostname()}
+            "params": dataclasses.asdict(task.params), "host": socket.gethostname(),
+            "nprocs": nprocs}
     here = _local_version(task.engine)
     if here != task.version:  # a worker unlike the others: its result would not match the id
         return {**base, "status": "engine_not_found", "engine_version": here or "",
@@ -102,7 +104,7 @@ def run_task(task: Task, workroot: str, timeout_s: float) -> dict[str, Any]:
                 f"expects {task.version}", "summary": {}, "log_tail": "", "wall_s": 0.0}
     rundir = Path(os.environ.get("GRANBENCH_WORKDIR") or workroot) / task.id
     try:
-        r = run_scene(task.kind, engine, task.params, rundir, timeout_s)
+        r = run_scene(task.kind, engine, task.params, rundir, timeout_s, nprocs=nprocs)
         return {**base, "status": r.run.status.value, "message": r.run.message,
                 "engine_version": r.run.engine_version, "summary": r.summary,
                 "log_tail": r.run.log_tail, "wall_s": time.perf_counter() - t0}
@@ -134,13 +136,13 @@ class Progress:
 
 
 def _run(pool: Pool, tasks: list[Task], store: Store, timeout_s: float, progress: Progress,
-         log: Callable[[str], None]) -> None:
+         log: Callable[[str], None], nprocs: int) -> None:
     def done(_task: Task, record: dict[str, Any]) -> None:
         store.put(record)
         progress.update(record)
 
     fn = functools.partial(run_task, workroot=str(store.root.resolve() / "work"),
-                           timeout_s=timeout_s)
+                           timeout_s=timeout_s, nprocs=nprocs)
     pool.run(fn, tasks, done, log)
 
 
@@ -165,9 +167,12 @@ def run_study(study: Study, workers: int | None = None, retry_failed: bool = Fal
               log: Callable[[str], None] = print, scheduler: str | None = None
               ) -> dict[str, int]:
     """Every run of the study's selected engines; `scheduler` is a Dask scheduler address
-    (or scheduler file) instead of the local pool. Returns ok / failed counts."""
+    (or scheduler file) instead of the local pool. Returns ok / failed counts. Local workers
+    default to the cores divided by the study's processes per run."""
     store = Store(Path(study.out))
     engines = study.run_engines
+    if workers is None and scheduler is None:
+        workers = max(1, (os.cpu_count() or 1) // study.nprocs)
     with make_pool(scheduler, workers) as pool, store.lock():
         versions = pool.versions(engines, log)
         store.reconcile_index()  # after a kill -9 the index may lack the last line
@@ -182,7 +187,7 @@ def run_study(study: Study, workers: int | None = None, retry_failed: bool = Fal
         todo = pending(tilts, store, retry_failed)
         n_scene = len(study.points()) * study.repeats * len(engines)
         progress = Progress(len(todo) + n_scene, quiet)
-        _run(pool, todo, store, timeout_s, progress, log)
+        _run(pool, todo, store, timeout_s, progress, log, study.nprocs)
         fixed_theta = None if study.theta_a in ("tilt", None) else float(study.theta_a)
         thetas = {(t.engine, t.seed): _theta(store, t, log) for t in tilts} if tilts else \
             {(e, s): fixed_theta for e in engines for s in seeds}
@@ -197,7 +202,7 @@ def run_study(study: Study, workers: int | None = None, retry_failed: bool = Fal
                     store.put(record)
         todo = pending(tasks, store, retry_failed)
         progress.total = progress.done + len(todo)
-        _run(pool, todo, store, timeout_s, progress, log)
+        _run(pool, todo, store, timeout_s, progress, log, study.nprocs)
         progress.close()
         store.reconcile_index()
         store.write_h5()

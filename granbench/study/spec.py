@@ -6,6 +6,7 @@
     engine = "auto"             # liggghts when installed, else reference; or a name
     # engines = ["liggghts", "yade", "reference"]   # or: the same grid on several engines
     repeats = 4                 # packings (seeds 0 .. repeats-1)
+    nprocs = 1                  # processes per run: LIGGGHTS MPI ranks, YADE threads
     theta_a = "tilt"            # avalanche angle per packing from the tilt scene, or a number
     [fixed]                     # scene parameters shared by every run
     length_d = 12.0
@@ -34,7 +35,7 @@ from granbench.params import fields_of, with_overrides
 from granbench.scenes.bed import BedParams
 from granbench.scenes.tilt import TiltParams
 
-STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out"}
+STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out", "nprocs"}
 SWEEPABLE_SCENES = ("slider", "point-load", "drag")
 # how each scene gets its avalanche angle: measured by the tilt scene on the run's own 3D bed
 # ("tilt"), or a number; the 2D point-load layer has no tilt scene; drag is horizontal
@@ -54,6 +55,7 @@ class Study:
     grid: dict[str, list[Any]] = field(default_factory=dict)
     tilt: dict[str, Any] = field(default_factory=dict)
     selected: tuple[str, ...] = ()  # the engines this invocation runs (`--engine`): default all
+    nprocs: int = 1  # processes (LIGGGHTS MPI ranks) or threads (YADE) per run
 
     @property
     def run_engines(self) -> tuple[str, ...]:
@@ -131,7 +133,22 @@ def _engines(path: Path, head: dict[str, Any], only: str | None
     return tuple(names), ((only,) if only else ())
 
 
-def load(path: Path, engine: str | None = None, out: str | None = None) -> Study:
+def _nprocs(path: Path, head: dict[str, Any], override: int | None,
+            engines: tuple[str, ...]) -> int:
+    value = head.get("nprocs", 1) if override is None else override
+    for name in engines:
+        try:
+            get_engine(name).check_nprocs(value)
+        except InputError as exc:
+            if override is not None:
+                raise InputError("--nprocs", exc.message) from None
+            raise _err(path, "study.nprocs", exc.message) from None
+    return value
+
+
+def load(path: Path, engine: str | None = None, out: str | None = None,
+         nprocs: int | None = None) -> Study:
+    """`engine`, `out`, `nprocs`: the command line's overrides of the file's values."""
     try:
         doc = tomllib.loads(path.read_text())
     except FileNotFoundError as exc:
@@ -174,7 +191,7 @@ def load(path: Path, engine: str | None = None, out: str | None = None) -> Study
             raise _err(path, f"grid.{key}", "expected a non-empty list of values")
     study = Study(str(path), head.get("name", path.stem), scene, engines, repeats, theta_a,
                   out or head.get("out", f"results/{path.stem}"), fixed, grid, tilt,
-                  selected)
+                  selected, _nprocs(path, head, nprocs, selected or engines))
     try:
         with_overrides(TiltParams(), tilt)
     except InputError as exc:
