@@ -28,9 +28,10 @@ from granbench.scenes.grains import GRAVITY
 class TiltParams(BedParams):
     theta_start_deg: float = param(15.0, "angle the tilt starts from", unit="deg", lo=0.0,
                                    hi=60.0)
-    # 20 deg/s: the cheapest rate shown as close to 5 deg/s as any (granbench bench accuracy
-    # --scene tilt: within 7.6 % on 6 packings; 10 deg/s cost 1.9x for no resolved gain)
-    rate_deg_s: float = param(20.0, "tilt rate", unit="deg/s", lo=0.01, hi=1000.0)
+    # 10 deg/s: the cheapest rate that tracks 5 deg/s (granbench bench accuracy --scene tilt
+    # --knob rate_deg_s): LIGGGHTS, 12 packings, 0.3 +- 2.4 % against 0.1 +- 5.3 % at 20; YADE
+    # finds theta_a 4.0 +- 3.6 % (1.2 deg) high at 20 deg/s, the detection lag of a fast tilt
+    rate_deg_s: float = param(10.0, "tilt rate", unit="deg/s", lo=0.01, hi=1000.0)
     theta_max_deg: float = param(45.0, "give up at this angle", unit="deg", lo=1.0, hi=89.0)
     avalanche_disp_d: float = param(0.5, "avalanche when surface grains moved this far (in d)",
                                     lo=1e-3, hi=100.0)
