@@ -171,14 +171,14 @@ def test_knob_definitions(size: str) -> None:
         assert all(len(s.knobs) == 1 and len(s.knobs[0].values) == 2 for s in specs)
     else:
         tilt, point_load, drag, slider = specs
-        # every quantity: the time step and the skin; the 3D beds: stiffness, restitution and
-        # depth too; plus each scene's own rate and size
+        # every quantity: the time step and the skin; the 3D beds: stiffness, restitution,
+        # depth and width too; plus each scene's own rates
         common = {"timestep_fraction", "skin_d"}
-        bed3d = common | {"young_pa", "restitution", "depth_d"}
+        bed3d = common | {"young_pa", "restitution", "depth_d", "width_d"}
         assert {k.name for k in drag.knobs} == bed3d | {"speed_sqrt_gd"}
         assert {k.name for k in slider.knobs} == bed3d
         assert {k.name for k in tilt.knobs} == bed3d | {"rate_deg_s", "theta_start_deg",
-                                                        "rolling_friction", "width_d"}
+                                                        "rolling_friction"}
         assert {k.name for k in point_load.knobs} == common | {"p_star_rate", "n_disks"}
         layer = point_load.params(0, point_load.knobs[2], 4000)  # the paper's layer
         assert layer.width_d == sk.PAPER_WIDTH_D

@@ -126,11 +126,12 @@ DT_KNOB = Knob("timestep_fraction", (0.3, 0.2, 0.1, 0.05), 0.05, paired=True)
 BED_KNOBS = (Knob("young_pa", (2e6, 5e6, 2e7), 2e7, paired=False),
              Knob("restitution", (0.3, 0.5, 0.7), 0.5, paired=False),
              Knob("depth_d", (3.0, 4.5, 6.0), 6.0, paired=False))
+# and a wider bed (the plate's side is 3 d: the narrowest box is twice that)
 DRAG_KNOBS = (DT_KNOB, Knob("speed_sqrt_gd", (0.4, 0.2, 0.1), 0.1, paired=True), *BED_KNOBS,
-              SKIN_KNOB)
+              Knob("width_d", (6.0, 9.0, 12.0), 12.0, paired=False), SKIN_KNOB)
 # the slider's travel had not converged at 0.05 on 2 of 4 packings: one step finer
 SLIDER_KNOBS = (Knob("timestep_fraction", (0.3, 0.2, 0.1, 0.05, 0.025), 0.025, paired=True),
-                *BED_KNOBS, SKIN_KNOB)
+                *BED_KNOBS, Knob("width_d", (8.0, 12.0, 16.0), 16.0, paired=False), SKIN_KNOB)
 
 # Quick configuration (the test): tiny beds of soft 6 mm grains (theta_a ~40 deg on 65
 # grains, hence the high give-up angle), a later start and a faster tilt, coarse steps, two
