@@ -78,7 +78,10 @@ class PointLoadParams(GrainParams):
                                   "disk < this x m g d", lo=1e-12, hi=1.0)
     max_relax_s: float = param(2.0, "longest rest at theta (then load anyway)", unit="s",
                                lo=0.0, hi=100.0)
-    p_star_rate: float = param(20.0, "load ramp dP*/dt (force per grain F = rate t)",
+    # 10 /s: the slowest rate swept. Faster ramps overshoot the threshold: on YADE (4 layers)
+    # P* is +5.8 +- 1.9 % at 20, +15 % at 40, +30 % at 80 against 10 (granbench bench accuracy
+    # --scene point-load --knob p_star_rate); LIGGGHTS and the reference agree in sign
+    p_star_rate: float = param(10.0, "load ramp dP*/dt (force per grain F = rate t)",
                                unit="1/s", lo=-1e6, hi=1e6)
     p_star_max: float = param(50.0, "give up at this P*", lo=1e-3, hi=1e4)
     n_loaded: int = param(6, "adjacent surface grains loaded at mid-width", lo=1, hi=1000)
