@@ -86,9 +86,6 @@ POINT_BASE = dict(n_disks=300, width_d=layer_width_d(300), delta_theta_deg=10.0)
 # the skin changes only the cost (the pair lists are exact at any skin): its reference is the
 # default, and a value that moves the quantity shows the runs' own chaos, not an error
 SKIN_KNOB = Knob("skin_d", (0.1, 0.25, 0.5, 1.0), 0.25, paired=True)
-# the skin changes only the cost (the pair lists are exact at any skin): its reference is the
-# default, and a value that moves the quantity shows the runs' own chaos, not an error
-SKIN_KNOB = Knob("skin_d", (0.1, 0.25, 0.5, 1.0), 0.25, paired=True)
 TILT_KNOBS = (
     Knob("timestep_fraction", (0.3, 0.2, 0.1, 0.05), 0.05, paired=True),
     Knob("rate_deg_s", (40.0, 20.0, 10.0, 5.0), 5.0, paired=True),
