@@ -146,9 +146,8 @@ def cmd_run_scene(args) -> int:
         overrides["seed"] = str(args.seed)
     params = catalog.params_for(args.scene, overrides)
     eng = get_engine(args.engine)
-    eng.check_nprocs(args.nprocs)
-    result = run_scene(args.scene, eng, params, _mkdir(args.out), args.timeout,
-                       nprocs=args.nprocs)
+    # run_scene refuses a bad nprocs before it creates the output directory
+    result = run_scene(args.scene, eng, params, args.out, args.timeout, nprocs=args.nprocs)
     path = write_result(result, args.out)
     for key, value in result.summary.items():
         print(f"{key:20s} {value}")
