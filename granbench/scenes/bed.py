@@ -8,6 +8,7 @@ layer when base = rough, and measures the packing fraction in the bulk and the s
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -36,6 +37,15 @@ class BedParams(GrainParams):
     max_settle_s: float = param(2.0, "longest settling time", unit="s", lo=1e-3, hi=100.0)
     relax_s: float = param(0.05, "settling again after leveling (0 = skip)", unit="s", lo=0.0,
                            hi=10.0)
+    # The pour sets the packing fraction: poured with the contact law (friction and rolling
+    # friction as they are) beds pack at 0.54-0.56; poured lubricated (pour_friction, no rolling
+    # friction: a common DEM preparation) 0.606 at 0.2 and 0.629 at 0.05 (one 30 x 12 x 16 d
+    # packing each, LIGGGHTS). Every later stage (tilt, slider, drag) uses the contact law.
+    pour: str = param("contact", "pour protocol: contact = poured and relaxed with the contact "
+                      "law; lubricated = with pour_friction and no rolling friction (denser)",
+                      choices=("contact", "lubricated"))
+    pour_friction: float = param(0.2, "grain friction while pouring (pour = lubricated)",
+                                 lo=0.0, hi=10.0)
     mobile_depth_d: float = param(0.0, "freeze grains deeper than this below the surface, in d "
                                   "(0 = only the rough base is frozen)", lo=0.0, hi=200.0)
 
@@ -66,6 +76,14 @@ def initial_grains(p: BedParams) -> pd.DataFrame:
                                z0=0.0)
 
 
+def pour_material(p: BedParams) -> dict[str, Any]:
+    """The material keys of the pour and its relaxation (the `pour` protocol)."""
+    if p.pour == "lubricated":
+        return dataclasses.replace(p, friction=p.pour_friction,
+                                   rolling_friction=0.0).material_context()
+    return p.material_context()
+
+
 def bed_context(p: BedParams, grains: pd.DataFrame) -> dict[str, Any]:
     d = p.diameter_m
     lz = float((grains.z + grains.radius).max()) + 2 * d
@@ -74,7 +92,7 @@ def bed_context(p: BedParams, grains: pd.DataFrame) -> dict[str, Any]:
     steps = math.ceil(p.max_settle_s / p.dt)
     v_max = GRAVITY * fall * 2
     return {
-        "case": "bed", **p.material_context(), "natoms": len(grains),
+        "case": "bed", **pour_material(p), "natoms": len(grains),
         "lateral": p.lateral, "lx": p.lx, "ly": p.ly, "lz": lz,
         "box_lo": [-d if p.lateral == "walls" else -1e9, -d if p.lateral == "walls" else -1e9,
                    -d],

@@ -138,6 +138,7 @@ def _run_slider(engine: Engine, p: slider_scene.SliderParams, bed: pd.DataFrame,
                 nprocs: int) -> SceneResult:
     if p.glued:
         bed = bed.assign(frozen=True)
+    bed = slider_scene.mark_far_surface(p, bed, surface)
     ctx = slider_scene.slider_context(p, bed, surface)
     inputs = {"grains": bed, "slider": slider_scene.slider_spheres(p)}
     run, tables = run_case(engine, "slider", ctx, outdir / "slider", timeout_s, nprocs,

@@ -14,11 +14,23 @@ stopped at 19 deg and slid at 23 deg, or crept 8.9 d and stopped there; tan = 0.
 A sole of touching d/2 spheres was tried first: the grain tops nest between its spheres and the
 plate stopped on glued grains up to 45 deg.
 
-The deck tilts gravity to theta at once, lets the bed relax for `relax_s`, places the slider
-at rest `gap_d` d above the highest grain under it, and follows it until it stops (it stays
-within `stop_speed_d_s` x `stop_time_s` d of one point for `stop_time_s`: a mean speed below
-`stop_speed_d_s` d/s, which the contact jitter of a resting plate does not reset) or has slid
-`l_star` d down the slope.
+The bed is brought to theta as the paper's box is, inclined rather than turned at once (turned
+at once 3 deg below theta_a, a dense bed flowed by itself and carried every slider 30 d): gravity
+turns at once to `theta_start_deg` (far below theta_a), the bed rests `incline_rest_s` there,
+then gravity turns at `incline_rate_deg_s` to theta and the bed relaxes `relax_s`. The deck then
+places the slider at rest `gap_d` d above the highest grain under it and follows it until it
+stops (it stays within `stop_speed_d_s` x `stop_time_s` d of one point for `stop_time_s`: a
+mean speed below `stop_speed_d_s` d/s, which the contact jitter of a resting plate does not
+reset) or has slid `l_star` d down the slope.
+
+Outcomes: `slid` (moved l* d), `stopped` (the stop criterion held), `undecided` (max_time_s ran
+out while it still moved) or `bed_failed`: the surface grains away from the plate's path moved
+more than `bed_fail_d` d down-slope on average since the end of the rest (the tilt scene's
+avalanche criterion), during the incline, the relaxation or the slide. Only slid and stopped
+runs are decided: phi counts those.
+
+The plate never meets its own track on a periodic bed: l* is at most L - a - 2 d, so a plate
+is decided before its front comes round to where its back started.
 """
 
 from __future__ import annotations
@@ -82,10 +94,28 @@ class SliderParams(BedParams, PlateSize):
     max_time_s: float = param(3.0, "longest followed time", unit="s", lo=1e-3, hi=100.0)
     gap_d: float = param(0.05, "deposition gap above the surface (in d)", lo=0.0, hi=2.0)
     glued: bool = param(False, "freeze every grain (the paper's glued-bead friction test)")
+    theta_start_deg: float = param(15.0, "gravity turns at once to this angle (or to theta if "
+                                   "lower), then inclines to theta", unit="deg", lo=0.0, hi=60.0)
+    incline_rest_s: float = param(0.1, "rest at theta_start before inclining (the bed creeps "
+                                  "when gravity turns at once)", unit="s", lo=0.0, hi=10.0)
+    # 20 deg/s: the tilt scene's theta_a at 20 deg/s is within 0.14 +- 5.3 % of 5 deg/s on 12
+    # LIGGGHTS packings, so an incline at that rate does not bring a bed down early
+    incline_rate_deg_s: float = param(20.0, "rate at which gravity turns from theta_start to "
+                                      "theta", unit="deg/s", lo=0.1, hi=1000.0)
+    bed_fail_d: float = param(0.5, "bed_failed when the surface away from the plate's path "
+                              "moved this far down-slope on average (in d)", lo=1e-3, hi=100.0)
 
     @property
     def theta_deg(self) -> float:
         return self.theta_a_deg - self.delta_theta_deg
+
+    @property
+    def start_deg(self) -> float:
+        return min(self.theta_start_deg, self.theta_deg)
+
+    @property
+    def incline_s(self) -> float:
+        return (self.theta_deg - self.start_deg) / self.incline_rate_deg_s
 
     def check(self) -> None:
         super().check()
@@ -98,6 +128,11 @@ class SliderParams(BedParams, PlateSize):
             raise InputError("sole_pitch_d", f"the sole would have {n * n} spheres; at most "
                              f"40000: allowed pitch >= {sole_pitch_min(self.sigma_star):.3g} d "
                              f"at Sigma* = {self.sigma_star:g}")
+        lap = self.length_d - math.sqrt(self.sigma_star) - 2.0
+        if self.l_star > lap:
+            raise InputError("l_star", f"{self.l_star:g} d would bring the plate round onto its "
+                             f"own track on a {self.length_d:g} d long bed; allowed: "
+                             f"(0, {max(lap, 0.0):.3g}] (L - sqrt(Sigma*) - 2)")
         if self.sigma_star > limit:
             raise InputError("sigma_star", f"a slider of Sigma* = {self.sigma_star:g} does not "
                              f"fit the {self.length_d:g} x {self.width_d:g} d box; allowed: "
@@ -149,7 +184,9 @@ def slider_context(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> dict
     lz = float((bed.z + bed.radius).max()) + 6 * d
     walls = p.lateral == "walls"
     steps_relax = math.ceil(p.relax_s / p.dt)
-    steps = steps_relax + math.ceil(p.max_time_s / p.dt)
+    steps_rest = math.ceil(p.incline_rest_s / p.dt)
+    steps_incline = math.ceil(p.incline_s / p.dt)
+    steps = steps_rest + steps_incline + steps_relax + math.ceil(p.max_time_s / p.dt)
     v_free = GRAVITY * p.max_time_s
     sample = max(1, round(0.005 / p.dt))
     return {
@@ -158,6 +195,8 @@ def slider_context(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> dict
         "theta_deg": p.theta_deg, "slider_mass": p.mass_kg,
         "slider_friction": p.slider_friction, "slider_x0": x0, "slider_y0": y0,
         "slider_z0": z0, "slider_radius": r_s, "n_slider": len(plate),
+        "theta_start_deg": p.start_deg, "incline_rest_steps": steps_rest,
+        "incline_steps": steps_incline, "bed_fail_disp": p.bed_fail_d * d,
         "relax_steps": steps_relax, "steps": steps, "sample_every": sample,
         "check_every": sample, "slide_limit": p.l_star * d,
         "stop_distance": p.stop_speed_d_s * d * p.stop_time_s,
@@ -169,15 +208,40 @@ def slider_context(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> dict
     }
 
 
+def mark_far_surface(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> pd.DataFrame:
+    """Flag `surface` the grains whose bed failure the slider cannot cause: mobile grains within
+    one diameter of the surface, outside the plate's path (its footprint from its start to l*
+    further down-slope, widened by 2 d, periodic in x) or more than 1 d beside its footprint."""
+    d = p.diameter_m
+    x0, y0 = 0.25 * p.lx, 0.5 * p.ly
+    lo, hi = x0 - p.side_m / 2 - 2 * d, x0 + p.side_m / 2 + (p.l_star + 2) * d
+    rel = np.mod(bed.x.to_numpy() - lo, p.lx)  # periodic: position past the path's back end
+    off_path = rel > hi - lo
+    beside = np.abs(bed.y.to_numpy() - y0) > p.side_m / 2 + d
+    top = (bed.z.to_numpy() > surface_z - d) & ~bed.frozen.to_numpy(bool)
+    return bed.assign(surface=top & (off_path | beside))
+
+
 def slider_outcome(series: pd.DataFrame, p: SliderParams, surface_z: float
                    ) -> dict[str, Any]:
-    """slid / stopped, the distance [m] and in d, and the track depth [m] (how far the sole
-    sank below the bed surface)."""
+    """The outcome (module docstring: slid, stopped, undecided or bed_failed), the distance [m]
+    and in d, the track depth [m] (how far the sole sank below the bed surface) and the bed's
+    largest displacement away from the plate [d]."""
     s = series.sort_values("time")
+    d = p.diameter_m
     dist = float(s.x.iloc[-1] - s.x.iloc[0])
-    sole = float(s.z.iloc[-1]) - SOLE_RADIUS_D * p.diameter_m  # the sole's lowest point
-    slid = dist >= p.l_star * p.diameter_m
-    return {"outcome": "slid" if slid else "stopped", "distance_m": dist,
+    sole = float(s.z.iloc[-1]) - SOLE_RADIUS_D * d  # the sole's lowest point
+    bed_disp = float(s.bed_disp.max()) if "bed_disp" in s and len(s) else 0.0
+    sample_dt = float(s.time.diff().median()) if len(s) > 1 else 0.0
+    if bed_disp > p.bed_fail_d * d:
+        outcome = "bed_failed"
+    elif dist >= p.l_star * d:
+        outcome = "slid"
+    elif float(s.time.iloc[-1]) >= p.max_time_s - 1.5 * sample_dt:
+        outcome = "undecided"  # time ran out before the stop criterion held
+    else:
+        outcome = "stopped"
+    return {"outcome": outcome, "distance_m": dist, "bed_disp_d": bed_disp / d,
             "distance_d": dist / p.diameter_m, "track_depth_m": max(0.0, surface_z - sole),
             "theta_deg": p.theta_deg, "p_star": p.p_star, "sigma_star": p.sigma_star,
             "delta_theta_deg": p.delta_theta_deg}
