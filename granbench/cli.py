@@ -87,6 +87,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "(see granbench bench -h)", add_help=False)
     bn.add_argument("args", nargs=argparse.REMAINDER)
 
+    fd = sub.add_parser("findings", help="the paper's claims about the stability diagram as "
+                        "statistics with intervals (a slider study)")
+    fd.add_argument("dir", type=Path)
+    fd.add_argument("--json", type=Path, help="also write them as JSON")
+
+    pk = sub.add_parser("pack", help="fold a study's records into DIR/records.jsonl.gz (the "
+                        "compact form committed under data/)")
+    pk.add_argument("dir", type=Path)
+
     ex = sub.add_parser("export", help="a study's runs as one tidy CSV table")
     ex.add_argument("dir", type=Path)
     ex.add_argument("--csv", required=True, type=Path, help="output file")
@@ -290,6 +299,27 @@ def cmd_export(args) -> int:
     return 0
 
 
+def cmd_findings(args) -> int:
+    from granbench.study.findings import from_study, lines
+
+    f = from_study(_study_dir(args.dir))
+    print("\n".join(lines(f)))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(f, indent=1, default=float))
+    return 0
+
+
+def cmd_pack(args) -> int:
+    from granbench.study.store import Store
+
+    store = Store(_study_dir(args.dir))
+    with store.lock():
+        path, n = store.pack()
+    print(f"{n} records -> {path}")
+    return 0
+
+
 def cmd_compare(args) -> int:
     from granbench.study.compare import write_compare
 
@@ -306,7 +336,8 @@ def cmd_bench(args) -> int:
 COMMANDS = {"doctor": cmd_doctor, "render": cmd_render, "params": cmd_params,
             "verify": cmd_verify, "run-scene": cmd_run_scene, "run": cmd_run,
             "status": cmd_status, "report": cmd_report, "compare": cmd_compare,
-            "export": cmd_export, "bench": cmd_bench}
+            "export": cmd_export, "bench": cmd_bench, "findings": cmd_findings,
+            "pack": cmd_pack}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -45,7 +45,7 @@ pytestmark = [
 
 # the engines' own slider tests' small case (tests/test_*_scenes.py); depth 4 d as YADE's
 SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6,
-              sigma_star=9.0, max_time_s=0.5)
+              sigma_star=9.0, max_time_s=0.5, shallow_ok=True, l_star=6.0)
 # name: (overrides, glued bed, expected outcome)
 CASES: dict[str, tuple[dict[str, float], bool, str]] = {
     "heavy-10deg": (dict(theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0), False,

@@ -112,7 +112,7 @@ def test_tilt_avalanches_and_reruns_identically(cache: Path, tmp_path: Path) -> 
 # --- slider -------------------------------------------------------------------------------------
 # One bed for every slider test (theta, P*, friction are not bed parameters: same bed key)
 SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=3.0, diameter_m=6e-3, young_pa=5e6,
-              sigma_star=9.0, max_time_s=0.5)
+              sigma_star=9.0, max_time_s=0.5, shallow_ok=True, l_star=6.0)
 
 
 @pytest.fixture(scope="module")

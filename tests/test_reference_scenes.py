@@ -86,7 +86,7 @@ def test_tilt_avalanche_angle_is_deterministic(cache, monkeypatch):
 # not bed parameters: the same bed key); preparing it takes ~25 s, a run on glued grains 3-6 s,
 # the free heavy plate a few s (it stops early: see below).
 SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6,
-              sigma_star=9.0, max_time_s=0.5)
+              sigma_star=9.0, max_time_s=0.5, shallow_ok=True, l_star=6.0)
 
 
 @pytest.fixture(scope="module")

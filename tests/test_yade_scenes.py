@@ -115,7 +115,7 @@ def test_tilt_avalanches_between_15_and_40_deg_and_reruns_identically(
 # 12 x 8 d, ~390 grains, a 81-sphere Sigma* = 9 plate: the bed takes ~13 s, a free slider run
 # ~13 s, a run on glued grains ~2 s.
 SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6,
-              sigma_star=9.0, max_time_s=0.5)
+              sigma_star=9.0, max_time_s=0.5, shallow_ok=True, l_star=6.0)
 
 
 @pytest.fixture(scope="module")

@@ -129,7 +129,8 @@ def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float
     series = tables["series"]
     theta_a = tilt_scene.avalanche_angle(series, ctx["avalanche_disp"])
     summary = {"theta_a_deg": theta_a, "bed_reused": prepared.summary["reused"],
-               "packing_fraction": prepared.summary["packing_fraction"]}
+               "packing_fraction": prepared.summary["packing_fraction"],
+               "n_grains": prepared.summary.get("n_grains")}
     return SceneResult("tilt", run, summary, {"series": series})
 
 

@@ -102,12 +102,21 @@ class SliderParams(BedParams, PlateSize):
     # LIGGGHTS packings, so an incline at that rate does not bring a bed down early
     incline_rate_deg_s: float = param(20.0, "rate at which gravity turns from theta_start to "
                                       "theta", unit="deg/s", lo=0.1, hi=1000.0)
+    shallow_ok: bool = param(False, "allow a mobile bed shallower than the plate's track "
+                             "needs (deliberate small tests)")
     bed_fail_d: float = param(0.5, "bed_failed when the surface away from the plate's path "
                               "moved this far down-slope on average (in d)", lo=1e-3, hi=100.0)
 
     @property
     def theta_deg(self) -> float:
         return self.theta_a_deg - self.delta_theta_deg
+
+    @property
+    def mobile_d(self) -> float:
+        """Mobile bed under the surface, in d: the rough base's frozen layer (about 1 d) or
+        the grains below mobile_depth_d never move."""
+        below = self.depth_d - (1.0 if self.base == "rough" else 0.0)
+        return min(below, self.mobile_depth_d) if self.mobile_depth_d > 0 else below
 
     @property
     def start_deg(self) -> float:
@@ -128,6 +137,13 @@ class SliderParams(BedParams, PlateSize):
             raise InputError("sole_pitch_d", f"the sole would have {n * n} spheres; at most "
                              f"40000: allowed pitch >= {sole_pitch_min(self.sigma_star):.3g} d "
                              f"at Sigma* = {self.sigma_star:g}")
+        need = TRACK_RATIO * self.p_star + TRACK_MARGIN_D
+        if not self.shallow_ok and self.mobile_d < need:
+            raise InputError("depth_d", f"a plate of P* = {self.p_star:g} sinks about "
+                             f"{TRACK_RATIO:g} P* d and needs {need:.3g} d of mobile bed "
+                             f"below the surface, this bed has {self.mobile_d:.3g}; allowed: "
+                             f"depth_d >= {need + self.depth_d - self.mobile_d:.3g} (or "
+                             "shallow_ok = true)")
         lap = self.length_d - math.sqrt(self.sigma_star) - 2.0
         if self.l_star > lap:
             raise InputError("l_star", f"{self.l_star:g} d would bring the plate round onto its "
@@ -139,6 +155,11 @@ class SliderParams(BedParams, PlateSize):
                              f"[4, {limit:g}] (side at most half the box)")
 
 
+# The sizing rule: a plate sinks about TRACK_RATIO P* d (the paper's track depth, 0.4 P / rho g)
+# and the rim in front of it is pushed out of the grains beside and under the track, so the
+# mobile bed must reach TRACK_MARGIN_D d below it.
+TRACK_RATIO = 0.4
+TRACK_MARGIN_D = 2.0
 # the paper's glued-bead friction, which the default slider_friction reproduces (docstring)
 GLUED_BED_FRICTION = 0.40
 SOLE_RADIUS_D = 0.5  # sole spheres of diameter d: a pitch of d/4 leaves bumps of 0.016 d

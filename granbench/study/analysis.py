@@ -26,16 +26,36 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+# Slider outcomes (granbench.scenes.slider): only slid and stopped runs are decided; a run whose
+# time ran out while the plate moved (undecided) or whose bed failed by itself says nothing
+# about the slider's stability and is counted apart, never as stopped.
+DECIDED = ("slid", "stopped")
+UNDECIDED = ("undecided", "bed_failed")
+
+
+def decided(table: pd.DataFrame) -> pd.DataFrame:
+    """The ok runs with a decided outcome (slid or stopped)."""
+    if "outcome" not in table:
+        return table.iloc[0:0]
+    return table[(table.status == "ok") & table.outcome.isin(DECIDED)]
+
+
 def sliding_probability(table: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
-    """phi = slid / ok runs per grid point, with the Wilson interval and the failures."""
+    """phi = slid / decided runs per grid point, with the Wilson interval; the undecided,
+    bed_failed and failed (engine) runs counted beside."""
     rows = []
+    if "outcome" not in table:
+        table = table.assign(outcome="")
     for point, g in table.groupby(keys, sort=True):
         ok = g[g.status == "ok"]
-        n, k = len(ok), int((ok.get("outcome") == "slid").sum()) if len(ok) else 0
+        dec = ok[ok.outcome.isin(DECIDED)]
+        n, k = len(dec), int((dec.outcome == "slid").sum())
         lo, hi = wilson(k, n)
         values = point if isinstance(point, tuple) else (point,)
         rows.append({**dict(zip(keys, values, strict=True)), "n": n, "slid": k,
                      "phi": k / n if n else math.nan, "phi_lo": lo, "phi_hi": hi,
+                     "undecided": int((ok.outcome == "undecided").sum()),
+                     "bed_failed": int((ok.outcome == "bed_failed").sum()),
                      "failed": int((g.status != "ok").sum())})
     return pd.DataFrame(rows)
 
@@ -61,8 +81,8 @@ def peak_log_p(x: np.ndarray, phi: np.ndarray) -> tuple[float, bool]:
 
 
 def _outcome_matrix(g: pd.DataFrame, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per packing (row) and grid P* (column): ok runs and slid runs (0/1 counts)."""
-    ok = g[g.status == "ok"]
+    """Per packing (row) and grid P* (column): decided runs and slid runs (0/1 counts)."""
+    ok = decided(g)
     seeds = np.sort(ok.seed.unique())
     n = np.zeros((len(seeds), len(xs)))
     k = np.zeros_like(n)

@@ -66,6 +66,17 @@ def diagram(phi: pd.DataFrame, keys: list[str], title: str, path: Path,
         xs, ys = grid.columns.to_numpy(float), np.log10(grid.index.to_numpy(float))
         sc = ax.scatter(phi.delta_theta_deg, np.log10(phi.p_star), c=phi.phi, cmap="viridis",
                         vmin=0, vmax=1, s=90, edgecolors="k", zorder=3)
+        # each point's decided runs (n), and the runs that decide nothing: undecided (u, time
+        # ran out while moving) and bed_failed (b, the bed moved by itself), ringed in red
+        for r in phi.itertuples():
+            y = math.log10(r.p_star)
+            u, b = int(getattr(r, "undecided", 0)), int(getattr(r, "bed_failed", 0))
+            note = f"{r.n}" + (f" u{u}" if u else "") + (f" b{b}" if b else "")
+            ax.annotate(note, (r.delta_theta_deg, y), xytext=(7, 5), textcoords="offset points",
+                        fontsize=6, color="firebrick" if u or b else "black", zorder=5)
+            if u or b:
+                ax.scatter([r.delta_theta_deg], [y], s=170, facecolors="none",
+                           edgecolors="firebrick", linewidths=1.2, zorder=4)
         if len(xs) > 1 and len(ys) > 1:
             z = np.ma.masked_invalid(grid.to_numpy(float))
             cs = ax.contour(xs, ys, z, levels=[0.2, 0.4, 0.6, 0.8], colors="k", linewidths=1.0)

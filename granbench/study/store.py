@@ -14,11 +14,17 @@ run) is read from its JSON, and a line whose record is gone counts for nothing. 
 rewrites the index from the records whenever the two disagree.
 
 A run id is a hash of the engine, its version and the fully resolved parameters.
+
+`records.jsonl.gz` is the packed form of the records (`granbench pack`): one JSON line per
+record, what a study commits under data/<study>/. Packed records count as stored everywhere
+(status, report, export, findings, and `run`, which skips them); a loose record of the same id
+wins over a packed one.
 """
 
 from __future__ import annotations
 
 import fcntl
+import gzip
 import hashlib
 import json
 import os
@@ -34,6 +40,7 @@ if TYPE_CHECKING:  # pandas and h5py are imported where used: `status` must star
     import pandas as pd
 
 INDEX = "index.tsv"
+PACKED = "records.jsonl.gz"
 
 
 def run_id(kind: str, engine: str, version: str, params: dict[str, Any]) -> str:
@@ -60,15 +67,49 @@ class Store:
         self.root = Path(root)
         self.records_dir = self.root / "records"
         self.index_path = self.root / INDEX
+        self.packed_path = self.root / PACKED
+        self._packed: dict[str, dict[str, Any]] | None = None
+
+    def packed(self) -> dict[str, dict[str, Any]]:
+        """The packed records by id (read once per Store)."""
+        if self._packed is None:
+            self._packed = {}
+            if self.packed_path.exists():
+                with gzip.open(self.packed_path, "rt") as fh:
+                    for line in fh:
+                        if line.strip():
+                            r = json.loads(line)
+                            self._packed[r["id"]] = r
+        return self._packed
 
     def has(self, rid: str) -> bool:
-        return (self.records_dir / f"{rid}.json").exists()
+        return (self.records_dir / f"{rid}.json").exists() or rid in self.packed()
 
     def get(self, rid: str) -> dict[str, Any] | None:
         try:
             return json.loads((self.records_dir / f"{rid}.json").read_text())
         except FileNotFoundError:
-            return None
+            return self.packed().get(rid)
+
+    def pack(self) -> tuple[Path, int]:
+        """Fold the loose records into records.jsonl.gz (sorted by id, written through a
+        temporary file and a rename) and remove them and the index: the compact form a study
+        commits. Returns the path and the number of records it holds."""
+        merged = dict(self.packed())
+        loose = sorted(self.records_dir.glob("*.json")) if self.records_dir.is_dir() else []
+        for path in loose:
+            r = json.loads(path.read_text())
+            merged[r["id"]] = r
+        tmp = self.packed_path.with_suffix(f".tmp{os.getpid()}")
+        with gzip.open(tmp, "wt") as fh:
+            for rid in sorted(merged):
+                fh.write(json.dumps(merged[rid], sort_keys=True, default=str) + "\n")
+        os.replace(tmp, self.packed_path)
+        for path in loose:
+            path.unlink()
+        self.index_path.unlink(missing_ok=True)
+        self._packed = merged
+        return self.packed_path, len(merged)
 
     def put(self, record: dict[str, Any]) -> None:
         self.records_dir.mkdir(parents=True, exist_ok=True)
@@ -126,7 +167,10 @@ class Store:
                             continue
                         e = Entry(r["kind"], r["engine"], r["status"], inode)
                     out[rid] = e
-        return out, out != indexed or n_lines != len(indexed)
+        loose = dict(out)
+        for rid, r in self.packed().items():
+            out.setdefault(rid, Entry(r["kind"], r["engine"], r["status"], "packed"))
+        return out, loose != indexed or n_lines != len(indexed)
 
     def reconcile_index(self) -> bool:
         """Rewrite the index from the records when they disagree (call with the lock held).
@@ -135,7 +179,8 @@ class Store:
         if not stale:
             return False
         tmp = self.index_path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text("".join(_line(rid, e) for rid, e in sorted(entries.items())))
+        tmp.write_text("".join(_line(rid, e) for rid, e in sorted(entries.items())
+                               if e.inode != "packed"))
         os.replace(tmp, self.index_path)
         return True
 
@@ -149,9 +194,12 @@ class Store:
 
     # --- full records -----------------------------------------------------------------------
     def records(self) -> list[dict[str, Any]]:
-        if not self.records_dir.is_dir():
-            return []
-        return [json.loads(p.read_text()) for p in sorted(self.records_dir.glob("*.json"))]
+        out = dict(self.packed())
+        if self.records_dir.is_dir():
+            for p in sorted(self.records_dir.glob("*.json")):
+                r = json.loads(p.read_text())
+                out[r["id"]] = r
+        return [out[rid] for rid in sorted(out)]
 
     def table(self, kind: str) -> pd.DataFrame:
         import pandas as pd

@@ -1,0 +1,112 @@
+"""Bed calibration: packing fraction and avalanche angle against the pour protocol and the bed
+size, over packings (LIGGGHTS unless told).
+
+    python3 -m granbench.bench.calibration [--sizes 30x12x8,20x8x8] [--packings 8]
+        [--pour lubricated] [--pour-friction 0.2] [--engine liggghts] [--out FILE]
+
+One row per (size, pour, packing) in bench/results/calibration.csv, appended as each tilt ends,
+so a killed run resumes where it stopped (rows already there are not rerun). Packings are
+interleaved across sizes so that a partial file is balanced. CPU seconds are the engine
+processes' own (getrusage of the children) plus granbench's. The tilt is the tilt scene's at
+its defaults (10 deg/s from 15 deg, avalanche at 0.5 d of mean surface displacement).
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+
+import granbench
+from granbench.engines import get_engine
+from granbench.scenes.run import run_scene
+from granbench.scenes.tilt import TiltParams
+
+DEFAULT_OUT = (Path(granbench.__file__).resolve().parent.parent / "bench" / "results"
+               / "calibration.csv")
+COLUMNS = ["engine", "length_d", "width_d", "depth_d", "pour", "pour_friction", "friction",
+           "rolling_friction", "seed",
+           "n_grains", "packing_fraction", "theta_a_deg", "status", "cpu_s", "wall_s"]
+
+
+def parse_size(text: str) -> tuple[float, float, float]:
+    parts = [float(v) for v in text.lower().split("x")]
+    if len(parts) != 3:
+        raise SystemExit(f"--sizes: {text!r} is not LxWxH (in d), e.g. 30x12x8")
+    return parts[0], parts[1], parts[2]
+
+
+def _cpu() -> float:
+    own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF,
+                                                  resource.RUSAGE_CHILDREN))
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def done_keys(path: Path) -> set[tuple]:
+    if not path.exists():
+        return set()
+    t = pd.read_csv(path)
+    return {(r.engine, r.length_d, r.width_d, r.depth_d, r.pour, r.pour_friction, r.friction,
+             r.rolling_friction, r.seed) for r in t.itertuples()}
+
+
+def calibrate(sizes: list[tuple[float, float, float]], packings: int, pour: str,
+              pour_friction: float, engine_name: str, out: Path, diameter_m: float,
+              friction: float = 0.5, rolling: float = 0.1, first_seed: int = 0) -> None:
+    engine = get_engine(engine_name)
+    done = done_keys(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for seed in range(first_seed, first_seed + packings):
+        for length, width, depth in sizes:
+            key = (engine_name, length, width, depth, pour, pour_friction, friction, rolling,
+                   seed)
+            if key in done:
+                continue
+            p = TiltParams(length_d=length, width_d=width, depth_d=depth, pour=pour,
+                           pour_friction=pour_friction, seed=seed, diameter_m=diameter_m,
+                           friction=friction, rolling_friction=rolling)
+            c0, w0 = _cpu(), time.perf_counter()
+            with tempfile.TemporaryDirectory(prefix="gb-calib-") as tmp:
+                res = run_scene("tilt", engine, p, Path(tmp), timeout_s=7200.0)
+            row = {"engine": engine_name, "length_d": length, "width_d": width,
+                   "depth_d": depth, "pour": pour, "pour_friction": pour_friction,
+                   "friction": friction, "rolling_friction": rolling,
+                   "seed": seed, "n_grains": res.summary.get("n_grains", float("nan")),
+                   "packing_fraction": res.summary.get("packing_fraction", float("nan")),
+                   "theta_a_deg": res.summary.get("theta_a_deg", float("nan")),
+                   "status": res.run.status.value, "cpu_s": _cpu() - c0,
+                   "wall_s": time.perf_counter() - w0}
+            pd.DataFrame([row], columns=COLUMNS).to_csv(
+                out, mode="a", header=not out.exists(), index=False)
+            print(" ".join(f"{k}={v}" for k, v in row.items()), flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python3 -m granbench.bench.calibration",
+                                 description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", default="30x12x8,20x8x8")
+    ap.add_argument("--packings", type=int, default=8)
+    ap.add_argument("--pour", choices=("contact", "lubricated"), default="lubricated")
+    ap.add_argument("--pour-friction", type=float, default=0.2)
+    ap.add_argument("--friction", type=float, default=0.5, help="grain friction of the tilt")
+    ap.add_argument("--rolling-friction", type=float, default=0.1,
+                    help="rolling friction of the tilt")
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--engine", default="liggghts")
+    ap.add_argument("--diameter-m", type=float, default=2.2e-3)
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    a = ap.parse_args(argv)
+    calibrate([parse_size(s) for s in a.sizes.split(",")], a.packings, a.pour,
+              a.pour_friction, a.engine, a.out, a.diameter_m, a.friction, a.rolling_friction,
+              a.first_seed)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

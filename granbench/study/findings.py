@@ -1,0 +1,230 @@
+"""The paper's claims about the stability diagram as statistics with intervals, from a slider
+study's records (`granbench findings DIR`).
+
+- window: per Delta-theta, phi at the lightest and at the heaviest P* against the grid maximum,
+  each with a one-sided exact test (Fisher's, scipy) that it is lower. The maximum is picked
+  from the same data, so the p-values are optimistic: they say whether the dip is there, not
+  how surprising it is.
+- p_star_s: the P* of maximum sliding (analysis.p_star_s) with its bootstrap interval against
+  the paper's 0.6.
+- track: the track depth of decided runs against P* d, a least-squares slope through the origin
+  (statsmodels OLS, 95 % interval) against the paper's 0.4 and the bounds it quotes (0.12 for
+  an intruder in static beads, 1.7 for an Archimedean material of density 0.6 rho).
+- rim: per Delta-theta the measured arrest P* (where phi falls back through `level` above the
+  maximum, interpolated in log10 P*; bootstrap over packings) against the rim model, as
+  published (cos theta sin theta) and as derived from the paper's own F_d > T (tan theta).
+- amontons: where the Amontons-Coulomb slider with the glued-bed friction stops sliding
+  (Delta-theta_c = theta_a - atan(mu)), and the sliding seen beyond it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from granbench.study import rim
+from granbench.study.analysis import decided, p_star_s, sliding_probability
+
+PAPER = {"p_star_s": 0.6, "track_ratio": 0.4, "track_bounds": (0.12, 1.7),
+         "glued_friction": 0.40, "theta_a_deg": 29.0, "level": 0.4}
+
+
+def window(phi: pd.DataFrame) -> list[dict[str, Any]]:
+    rows = []
+    for dt, g in phi.dropna(subset=["phi"]).groupby("delta_theta_deg", sort=True):
+        g = g.sort_values("p_star")
+        top = g.loc[g.phi.idxmax()]
+        row: dict[str, Any] = {"delta_theta_deg": float(dt), "p_star_max": float(top.p_star),
+                               "phi_max": float(top.phi), "n_max": int(top.n)}
+        for side, r in (("light", g.iloc[0]), ("heavy", g.iloc[-1])):
+            table = [[int(r.slid), int(r.n - r.slid)], [int(top.slid), int(top.n - top.slid)]]
+            p = 1.0 if r.p_star == top.p_star else float(
+                stats.fisher_exact(table, alternative="less").pvalue)
+            row.update({f"p_star_{side}": float(r.p_star), f"phi_{side}": float(r.phi),
+                        f"n_{side}": int(r.n), f"p_{side}_lower": p})
+        row["bounded"] = bool(row["p_light_lower"] < 0.05 and row["p_heavy_lower"] < 0.05)
+        rows.append(row)
+    return rows
+
+
+def track(runs: pd.DataFrame, diameter_m: float) -> dict[str, Any]:
+    """depth / d = c P*: c by least squares through the origin over decided runs."""
+    import statsmodels.api as sm
+
+    dec = decided(runs)
+    if "track_depth_m" not in dec or len(dec) < 2:
+        return {"n": int(len(dec)), "ratio": math.nan, "lo": math.nan, "hi": math.nan}
+    y = dec.track_depth_m.astype(float) / diameter_m
+    x = dec.p_star.astype(float)
+    fit = sm.OLS(y.to_numpy(), x.to_numpy()[:, None]).fit()
+    lo, hi = fit.conf_int()[0]
+    per = (pd.DataFrame({"p_star": x, "depth_d": y}).groupby("p_star").depth_d
+           .agg(["mean", "std", "count"]).reset_index())
+    return {"n": int(len(dec)), "ratio": float(fit.params[0]), "lo": float(lo),
+            "hi": float(hi), "paper": PAPER["track_ratio"], "paper_bounds":
+            list(PAPER["track_bounds"]), "within_bounds": bool(
+                PAPER["track_bounds"][0] <= fit.params[0] <= PAPER["track_bounds"][1]),
+            "per_p_star": per.to_dict("records")}
+
+
+def _arrest_log_p(xs: np.ndarray, phi: np.ndarray, level: float) -> tuple[float, str]:
+    """log10 P* where phi falls back through `level` above its maximum: (x, kind) with kind
+    'crossing', 'above_grid' (never falls: a lower bound at the grid's top) or 'none'."""
+    ok = np.isfinite(phi)
+    xs, phi = xs[ok], phi[ok]
+    if not len(phi) or phi.max() < level:
+        return math.nan, "none"
+    j = int(np.argmax(phi))
+    for i in range(j + 1, len(phi)):
+        if phi[i] < level:
+            f = (phi[i - 1] - level) / (phi[i - 1] - phi[i])
+            return float(xs[i - 1] + f * (xs[i] - xs[i - 1])), "crossing"
+    return float(xs[-1]), "above_grid"
+
+
+def rim_arrest(runs: pd.DataFrame, theta_a: float, l_over_d: float, level: float,
+               n_boot: int = 1000, seed: int = 0) -> list[dict[str, Any]]:
+    rng = np.random.default_rng(seed)
+    dec = decided(runs)
+    rows = []
+    for dt, g in dec.groupby("delta_theta_deg", sort=True):
+        ps = np.sort(g.p_star.astype(float).unique())
+        xs = np.log10(ps)
+        seeds = np.sort(g.seed.unique())
+        n = np.zeros((len(seeds), len(ps)))
+        k = np.zeros_like(n)
+        si = {s: i for i, s in enumerate(seeds)}
+        pi = {float(v): i for i, v in enumerate(ps)}
+        for s, p, out in zip(g.seed, g.p_star, g.outcome, strict=True):
+            n[si[s], pi[float(p)]] += 1
+            k[si[s], pi[float(p)]] += out == "slid"
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x, kind = _arrest_log_p(xs, k.sum(0) / n.sum(0), level)
+            w = rng.multinomial(len(seeds), np.full(len(seeds), 1 / len(seeds)), size=n_boot)
+            boot = np.array([_arrest_log_p(xs, f, level)[0] for f in (w @ k) / (w @ n)])
+        boot = boot[np.isfinite(boot)]
+        theta = theta_a - float(dt)
+        row: dict[str, Any] = {"delta_theta_deg": float(dt), "kind": kind,
+                               "arrest_p_star": 10 ** x if math.isfinite(x) else math.nan,
+                               "lo": math.nan, "hi": math.nan}
+        if len(boot):
+            row["lo"], row["hi"] = (10 ** v for v in np.percentile(boot, [2.5, 97.5]))
+        if 0 < theta < theta_a:
+            pub = rim.arrest_p_star(theta, theta_a, l_over_d)
+            row.update(rim_published=pub, rim_derived=pub / math.cos(math.radians(theta)) ** 2)
+        rows.append(row)
+    return rows
+
+
+def amontons(phi: pd.DataFrame, theta_a: float, mu: float) -> dict[str, Any]:
+    dt_c = theta_a - math.degrees(math.atan(mu))
+    beyond = phi[(phi.delta_theta_deg > dt_c) & (phi.n > 0)]
+    return {"mu_glued": mu, "theta_a_deg": theta_a, "delta_theta_c_deg": dt_c,
+            "paper_delta_theta_c_deg": PAPER["theta_a_deg"]
+            - math.degrees(math.atan(PAPER["glued_friction"])),
+            "points_beyond": int(len(beyond)), "slid_beyond": int(beyond.slid.sum()),
+            "runs_beyond": int(beyond.n.sum())}
+
+
+def findings(runs: pd.DataFrame, theta_a: float, sigma_star: float, mu: float | None,
+             diameter_m: float, level: float = PAPER["level"]) -> dict[str, Any]:
+    """Every claim of the stability diagram (module docstring); `runs` is the store's slider
+    table, theta_a the mean measured avalanche angle [deg]."""
+    keys = ["delta_theta_deg", "p_star"]
+    phi = sliding_probability(runs, keys)
+    ps = p_star_s(runs)
+    ps_rows = []
+    for r in ps.itertuples():
+        inside = (bool(r.p_star_s_lo <= PAPER["p_star_s"] <= r.p_star_s_hi)
+                  if math.isfinite(r.p_star_s_lo) else None)
+        ps_rows.append({"delta_theta_deg": r.delta_theta_deg, "p_star_s": r.p_star_s,
+                        "lo": r.p_star_s_lo, "hi": r.p_star_s_hi, "at_edge": bool(r.at_edge),
+                        "paper": PAPER["p_star_s"], "paper_inside": inside})
+    counts = {c: int(phi[c].sum()) for c in ("n", "undecided", "bed_failed", "failed")}
+    return {"theta_a_deg": theta_a, "sigma_star": sigma_star, "level": level,
+            "counts": counts, "window": window(phi), "p_star_s": ps_rows,
+            "track": track(runs, diameter_m),
+            "rim": rim_arrest(runs, theta_a, math.sqrt(sigma_star), level),
+            "amontons": amontons(phi, theta_a, mu) if mu is not None else None}
+
+
+def from_study(root: Path) -> dict[str, Any]:
+    """findings() of a study directory (live or packed): theta_a is the mean of the ok tilt
+    runs (or the study's number), Sigma*, d and the slider's contact friction come from the
+    study file with the scene's defaults; the Amontons line is drawn only for the contact
+    friction whose glued-bed friction was measured (scenes/slider.py)."""
+    from granbench.errors import InputError
+    from granbench.scenes.slider import GLUED_BED_FRICTION, SliderParams
+    from granbench.study.store import Store
+
+    try:
+        spec = json.loads((root / "study.json").read_text())
+    except FileNotFoundError:
+        raise InputError("DIR", f"{root} is not a study directory (no study.json)") from None
+    if spec["scene"] != "slider":
+        raise InputError("DIR", f"{root}: findings are for slider studies (this one runs "
+                         f"{spec['scene']})")
+    store = Store(root)
+    runs = store.table("slider")
+    if not len(runs):
+        raise InputError("DIR", f"{root}: no slider runs recorded yet")
+    tilts = store.table("tilt")
+    if spec.get("theta_a") == "tilt":
+        ok = tilts[tilts.status == "ok"].theta_a_deg.astype(float) if len(tilts) else []
+        theta_a = float(np.nanmean(ok)) if len(ok) else math.nan
+    else:
+        theta_a = float(spec["theta_a"])
+    defaults = SliderParams()
+    fixed = spec.get("fixed", {})
+    contact = float(fixed.get("slider_friction", defaults.slider_friction))
+    out = findings(runs, theta_a, float(fixed.get("sigma_star", defaults.sigma_star)),
+                   GLUED_BED_FRICTION if contact == defaults.slider_friction else None,
+                   float(fixed.get("diameter_m", defaults.diameter_m)))
+    if len(tilts):
+        ok = tilts[tilts.status == "ok"].theta_a_deg.astype(float)
+        out["theta_a_spread_deg"] = float(ok.std(ddof=1)) if len(ok) > 1 else math.nan
+        out["packings"] = int(len(ok))
+    return out
+
+
+def _f(x: Any, fmt: str = ".3g") -> str:
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:{fmt}}"
+
+
+def lines(f: dict[str, Any]) -> list[str]:
+    """The findings as plain text lines, claim by claim, beside the paper's value."""
+    c = f["counts"]
+    out = [f"theta_a {_f(f['theta_a_deg'], '.2f')} deg (sd over packings "
+           f"{_f(f.get('theta_a_spread_deg'), '.2f')}), Sigma* {f['sigma_star']:g}; decided "
+           f"runs {c['n']}, undecided {c['undecided']}, bed_failed {c['bed_failed']}, "
+           f"failed {c['failed']}"]
+    out.append("window (paper: bounded; one-sided Fisher p that the end is below the max):")
+    for w in f["window"]:
+        out.append(f"  dtheta {w['delta_theta_deg']:g}: phi {w['phi_light']:.2f} at P* "
+                   f"{w['p_star_light']:g} (p {w['p_light_lower']:.3g}), max {w['phi_max']:.2f}"
+                   f" at {w['p_star_max']:g}, {w['phi_heavy']:.2f} at {w['p_star_heavy']:g} "
+                   f"(p {w['p_heavy_lower']:.3g}): {'bounded' if w['bounded'] else 'not shown'}")
+    out.append("P*_s (paper 0.6):")
+    for r in f["p_star_s"]:
+        out.append(f"  dtheta {r['delta_theta_deg']:g}: {_f(r['p_star_s'])} "
+                   f"[{_f(r['lo'])}, {_f(r['hi'])}]{' at grid edge' if r['at_edge'] else ''}")
+    t = f["track"]
+    out.append(f"track depth / (P* d): {_f(t['ratio'])} [{_f(t['lo'])}, {_f(t['hi'])}] over "
+               f"{t['n']} runs (paper 0.4; bounds 0.12-1.7)")
+    out.append("rim arrest P* (measured | rim model published, derived with tan theta):")
+    for r in f["rim"]:
+        out.append(f"  dtheta {r['delta_theta_deg']:g}: {_f(r['arrest_p_star'])} "
+                   f"[{_f(r['lo'])}, {_f(r['hi'])}] ({r['kind']}) | "
+                   f"{_f(r.get('rim_published'))}, {_f(r.get('rim_derived'))}")
+    a = f.get("amontons")
+    if a:
+        out.append(f"Amontons-Coulomb (mu {a['mu_glued']:g}): slides for dtheta < "
+                   f"{a['delta_theta_c_deg']:.2f} deg (paper {a['paper_delta_theta_c_deg']:.2f});"
+                   f" beyond it {a['slid_beyond']} of {a['runs_beyond']} decided runs slid")
+    return out

@@ -1,0 +1,126 @@
+"""`granbench findings` and the packed store on synthetic studies with a known answer, the slider
+outcome classes from series, and phi counting decided runs only (no engine)."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from granbench.cli import main
+from granbench.scenes.slider import SliderParams, slider_outcome
+from granbench.study.analysis import sliding_probability
+from granbench.study.findings import from_study
+from granbench.study.store import Store
+
+D = 2.2e-3
+P_GRID = [0.1, 0.3, 1.0, 3.0, 10.0]
+# a bounded window: phi is 1 at P* 0.3 - 1 and 0 at the ends, at every Delta-theta
+WINDOW = {0.1: 0.0, 0.3: 1.0, 1.0: 1.0, 3.0: 0.0, 10.0: 0.0}
+TRACK = 0.5  # track depth / (P* d) of every run
+
+
+def _record(i: int, kind: str, point: dict, summary: dict, seed: int, status: str = "ok"
+            ) -> dict:
+    return {"id": f"{kind}{i:05d}", "kind": kind, "engine": "liggghts",
+            "engine_version": "3.8.0", "status": status, "point": point,
+            "params": {"seed": seed}, "summary": summary, "wall_s": 1.0, "message": "",
+            "log_tail": ""}
+
+
+def synthetic_study(root: Path, packings: int = 8, extra_undecided: int = 0) -> Store:
+    """A slider study whose answer is known: WINDOW (deterministic), tracks TRACK P* d, theta_a
+    30 deg on every packing; `extra_undecided` undecided and as many bed_failed runs at the
+    lightest P* (they must change nothing but the counts)."""
+    root.mkdir(parents=True, exist_ok=True)
+    spec = {"name": "synthetic", "scene": "slider", "engines": ["liggghts"],
+            "engine": "liggghts", "repeats": packings, "theta_a": "tilt",
+            "fixed": {"diameter_m": D, "sigma_star": 30.0},
+            "grid": {"delta_theta_deg": [2.0, 5.0], "p_star": P_GRID}}
+    (root / "study.json").write_text(json.dumps(spec))
+    store = Store(root)
+    i = 0
+    for s in range(packings):
+        store.put(_record(i := i + 1, "tilt", {}, {"theta_a_deg": 30.0}, s))
+        for dt in (2.0, 5.0):
+            for p in P_GRID:
+                out = "slid" if WINDOW[p] else "stopped"
+                store.put(_record(i := i + 1, "slider", {"delta_theta_deg": dt, "p_star": p},
+                                  {"outcome": out, "track_depth_m": TRACK * p * D,
+                                   "distance_d": 10.0 if out == "slid" else 1.0}, s))
+    for k in range(extra_undecided):
+        for out in ("undecided", "bed_failed"):
+            store.put(_record(i := i + 1, "slider", {"delta_theta_deg": 2.0, "p_star": 0.1},
+                              {"outcome": out, "track_depth_m": 0.0}, k))
+    return store
+
+
+def test_findings_recover_the_known_window_track_and_arrest(tmp_path):
+    synthetic_study(tmp_path / "s")
+    f = from_study(tmp_path / "s")
+    for w in f["window"]:
+        assert w["bounded"] and w["phi_max"] == 1.0
+        assert w["p_light_lower"] < 0.01 and w["p_heavy_lower"] < 0.01
+    for r in f["p_star_s"]:  # the flat top 0.3 - 1: its middle in log P*, not at an edge
+        assert 0.3 <= r["p_star_s"] <= 1.0 and not r["at_edge"]
+    assert f["track"]["ratio"] == pytest.approx(TRACK, rel=1e-9)
+    for r in f["rim"]:  # phi falls from 1 (P* 1) to 0 (P* 3) through 0.4 at 10^0.6 log3
+        assert r["kind"] == "crossing"
+        assert r["arrest_p_star"] == pytest.approx(10 ** (0.6 * math.log10(3.0)), rel=1e-9)
+        assert r["rim_derived"] > r["rim_published"]
+    assert f["theta_a_deg"] == 30.0 and f["amontons"]["delta_theta_c_deg"] == pytest.approx(
+        30.0 - math.degrees(math.atan(0.40)))
+
+
+def test_undecided_and_failed_beds_are_counted_apart_never_as_stopped(tmp_path):
+    plain = from_study(synthetic_study(tmp_path / "a").root)
+    noisy = from_study(synthetic_study(tmp_path / "b", extra_undecided=3).root)
+    assert noisy["counts"]["undecided"] == 3 and noisy["counts"]["bed_failed"] == 3
+    assert noisy["counts"]["n"] == plain["counts"]["n"]
+    assert noisy["window"] == plain["window"]
+    runs = pd.DataFrame([{"status": "ok", "p_star": 1.0, "outcome": o}
+                         for o in ("slid", "undecided", "undecided", "bed_failed")])
+    phi = sliding_probability(runs, ["p_star"]).iloc[0]
+    assert (phi.n, phi.slid, phi.phi, phi.undecided, phi.bed_failed) == (1, 1, 1.0, 2, 1)
+
+
+def test_pack_keeps_every_record_and_the_cli_reads_the_packed_form(tmp_path, capsys):
+    store = synthetic_study(tmp_path / "s", packings=3)
+    before = store.records()
+    assert main(["pack", str(store.root)]) == 0
+    assert not list(store.records_dir.glob("*.json"))
+    packed = Store(store.root)
+    assert packed.records() == [{**r} for r in before]
+    assert all(packed.has(r["id"]) for r in before)
+    assert sum(packed.counts().values()) == len(before)
+    capsys.readouterr()
+    assert main(["findings", str(store.root), "--json", str(tmp_path / "f.json")]) == 0
+    text = capsys.readouterr().out
+    assert "P*_s" in text and "track depth" in text
+    doc = json.loads((tmp_path / "f.json").read_text())
+    assert set(doc) >= {"window", "p_star_s", "track", "rim", "amontons"}
+
+
+def test_findings_refuse_a_directory_that_is_not_a_slider_study(tmp_path, capsys):
+    assert main(["findings", str(tmp_path)]) == 2
+    assert "no study.json" in capsys.readouterr().err
+
+
+def _series(xs, t_end, bed=0.0, dt=0.005):
+    t = np.arange(len(xs)) * dt
+    t = t * (t_end / t[-1]) if t[-1] else t
+    return pd.DataFrame({"time": t, "x": xs, "y": 0.0, "z": 0.01, "vx": 0.0, "vy": 0.0,
+                         "vz": 0.0, "bed_disp": np.linspace(0.0, bed, len(xs))})
+
+
+@pytest.mark.parametrize("xs, t_end, bed, expected", [
+    (np.linspace(0, 11 * D, 50), 0.3, 0.0, "slid"),        # moved l* = 10 d
+    (np.linspace(0, 2 * D, 50), 0.3, 0.0, "stopped"),      # ended early: the criterion held
+    (np.linspace(0, 2 * D, 50), 3.0, 0.0, "undecided"),    # ran to max_time_s = 3 s
+    (np.linspace(0, 11 * D, 50), 0.3, 0.6 * D, "bed_failed"),  # the bed moved 0.6 d > 0.5 d
+])
+def test_slider_outcome_classes(xs, t_end, bed, expected):
+    p = SliderParams(diameter_m=D)
+    assert slider_outcome(_series(xs, t_end, bed), p, 0.0)["outcome"] == expected
