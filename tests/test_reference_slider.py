@@ -4,6 +4,8 @@ plate's creation. (The scene end to end: tests/test_reference_scenes.py.)"""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -122,3 +124,30 @@ def test_plate_crossing_the_periodic_boundary_is_wrapped_whole() -> None:
     assert x_unwrapped == pytest.approx(0.95e-2 + 100 * 1e-5 * 1.0, rel=1e-12)
     assert 0.0 <= body.com[0] < 1e-2  # wrapped into the cell
     assert sim.nl.builds - builds <= 12  # one per skin/2 = 0.1 mm travelled, not per step
+
+
+def test_incline_follows_the_contract_step_by_step() -> None:
+    """theta_start until incline_rest_steps, then theta_start + (theta - theta_start)
+    (s - rest) / incline_steps, then theta (docs/engine-contract.md, case slider)."""
+    at = slider.incline_theta(15.0, 35.0, rest=100, incline=400)
+    assert [at(s) for s in (0, 50, 100)] == [15.0, 15.0, 15.0]
+    for s in (101, 250, 499):
+        assert at(s) == pytest.approx(15.0 + 20.0 * (s - 100) / 400, rel=1e-15)
+    assert [at(s) for s in (500, 10_000)] == [35.0, 35.0]
+    # no incline steps: theta at once from the end of the rest
+    at_once = slider.incline_theta(10.0, 10.0, rest=100, incline=0)
+    assert {at_once(s) for s in (0, 100, 200)} == {10.0}
+    jump = slider.incline_theta(15.0, 25.0, rest=100, incline=0)
+    assert (jump(99), jump(100)) == (15.0, 25.0)
+
+
+def test_gravity_follows_theta_through_the_step_number() -> None:
+    dt = 6.6e-5
+    g = slider.step_gravity(9.81, slider.incline_theta(15.0, 35.0, rest=10, incline=20), dt)
+    t = 0.0
+    for _ in range(20):  # the simulation's time, accumulated step by step as it does
+        t += dt
+    th = math.radians(25.0)
+    assert g(t) == pytest.approx([9.81 * math.sin(th), 0.0, -9.81 * math.cos(th)], rel=1e-12)
+    assert float(np.linalg.norm(g(0.0))) == pytest.approx(9.81, rel=1e-15)
+    assert g(0.0)[0] == pytest.approx(9.81 * math.sin(math.radians(15.0)), rel=1e-15)

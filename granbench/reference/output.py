@@ -66,8 +66,9 @@ def read_table(rundir: Path) -> pd.DataFrame:
 SCENE_TABLES = {"grains": ("id", "x", "y", "z", "vx", "vy", "vz", "radius"),
                 "series": ("time", "ke")}
 TILT_SERIES = ("time", "theta_deg", "ke", "surface_disp")
-SLIDER_SERIES = ("time", "x", "y", "z", "vx", "vy", "vz")
-DRAG_SERIES = SLIDER_SERIES + ("fx_drive", "fz_contact")
+PLATE_SERIES = ("time", "x", "y", "z", "vx", "vy", "vz")  # the plate's centre and velocity
+SLIDER_SERIES = PLATE_SERIES + ("bed_disp",)
+DRAG_SERIES = PLATE_SERIES + ("fx_drive", "fz_contact")
 POINT_LOAD_SERIES = ("time", "load", "slope_deg", "ke")
 
 

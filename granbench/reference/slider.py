@@ -1,9 +1,15 @@
 """Scene `slider` (docs/engine-contract.md, case `slider`): a rigid plate of spheres put at rest
 on a prepared bed under gravity tilted to theta, followed until it slid or stopped.
 
-Order, as the LIGGGHTS and YADE decks: the bed alone relaxes `relax_steps` at theta; then the
-plate is created (slider_x0 + x, slider_y0 + y, slider_z0 + z), lifted by as much as the
-highest grain top under its footprint rose meanwhile, so it never starts inside a grain.
+Order, as the LIGGGHTS and YADE decks: gravity g (sin theta, 0, -cos theta) at theta_start_deg
+for `incline_rest_steps` (bed only); the reference x of the `surface` grains is taken there;
+theta then turns linearly to theta_deg over `incline_steps` (the force at step s uses theta(s),
+as LIGGGHTS' equal-style gravity), the bed relaxes `relax_steps` at theta; then the plate is
+created (slider_x0 + x, slider_y0 + y, slider_z0 + z), lifted by as much as the highest grain
+top under its footprint rose since the end of the rest, so it never starts inside a grain.
+Every sample holds bed_disp, the mean periodic-unwrapped x displacement of the surface grains
+since the reference (0 when none is flagged). At each sample, in this order: slid (slide_limit),
+bed failed (bed_disp > bed_fail_disp), then the anchor and the stop criterion.
 
 The plate is ONE rigid body (granbench.reference.rigid) of total mass slider_mass: equal point
 masses at the sphere centres (each member's own inertia 0), as the other decks set it. In its
@@ -22,6 +28,7 @@ m* >= m_grain) lasts longer than a grain-grain one (R* = d/4, m* = m_grain/2).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +42,8 @@ from granbench.reference.simulation import Outcome, Simulation
 
 REQUIRED = ("n_grains", "slider_file", "slider_mass", "slider_friction", "slider_x0",
             "slider_y0", "slider_z0", "relax_steps", "sample_every", "slide_limit",
-            "stop_distance", "stop_steps")
+            "stop_distance", "stop_steps", "theta_start_deg", "incline_rest_steps",
+            "incline_steps", "bed_fail_disp")
 GRAIN, PLATE = 0, 1  # particle kinds for the pair friction table
 
 
@@ -90,6 +98,30 @@ def _relax(sim: Simulation, steps: int, every: int) -> str:
     return ""
 
 
+def incline_theta(start: float, theta: float, rest: int, incline: int) -> Callable[[int], float]:
+    """theta [deg] at step s: start until `rest`, then linear to theta over `incline` steps
+    (0: at once at step `rest`), the LIGGGHTS deck's formula."""
+    def at(s: int) -> float:
+        if incline > 0:
+            frac = 1.0 if s >= rest + incline else max(0, s - rest) / incline
+        else:
+            frac = 1.0 if s >= rest else 0.0
+        return start + (theta - start) * frac
+    return at
+
+
+def step_gravity(g: float, theta_at: Callable[[int], float], dt: float
+                 ) -> Callable[[float], np.ndarray]:
+    """Gravity as a function of the simulation time, through the step number t / dt."""
+    out = np.zeros(3)
+
+    def at(t: float) -> np.ndarray:  # in place: called once per step
+        th = math.radians(theta_at(round(t / dt)))
+        out[0], out[2] = g * math.sin(th), -g * math.cos(th)
+        return out
+    return at
+
+
 def read_plate(ctx: dict[str, Any], deck_dir: Path
                ) -> tuple[dict[str, np.ndarray], float, tuple[float, float, float],
                           tuple[float, float]]:
@@ -110,59 +142,76 @@ def read_plate(ctx: dict[str, Any], deck_dir: Path
 
 def run_slider(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd.DataFrame]]:
     cases.require(ctx, REQUIRED)
-    setup = scenes.build(ctx, deck_dir, cases.tilted_gravity(float(ctx["gravity"]),
-                                                             float(ctx["theta_deg"])),
-                         natoms_key="n_grains")
+    g, theta = float(ctx["gravity"]), float(ctx["theta_deg"])
+    start = float(ctx["theta_start_deg"])
+    setup = scenes.build(ctx, deck_dir, cases.tilted_gravity(g, start), natoms_key="n_grains")
     plate, mass, (x0, y0, z0), (hx, hy) = read_plate(ctx, deck_dir)
     bed, every = setup.sim, setup.check_every
     n = bed.p.n
-    relax_steps = int(ctx["relax_steps"])
+    rest, incline = int(ctx["incline_rest_steps"]), int(ctx["incline_steps"])
+    pre = rest + incline + int(ctx["relax_steps"])  # bed-only steps before the plate
+    bed.gravity = step_gravity(g, incline_theta(start, theta, rest, incline), bed.dt)
     empty = {"series": pd.DataFrame(columns=list(SERIES))}
 
-    top0 = footprint_top(bed, n, x0, y0, hx, hy)
-    reason = _relax(bed, relax_steps, every)
+    reason = _relax(bed, rest, every)
     if reason:
-        return Outcome("unstable", reason, relax_steps), empty
+        return Outcome("unstable", reason, bed.nstep), empty
+    surface = setup.grains["surface"] & ~bed.p.frozen
+    x_ref = bed.unwrapped_x(0)[surface].copy()
+    top0 = footprint_top(bed, n, x0, y0, hx, hy)
+    reason = _relax(bed, pre - rest, every)
+    if reason:
+        return Outcome("unstable", reason, bed.nstep), empty
     top = footprint_top(bed, n, x0, y0, hx, hy)
     lift = max(0.0, top - top0) if math.isfinite(top0) else 0.0
+    bed.gravity = cases.tilted_gravity(g, theta)  # the plate's simulation keeps theta
     sim = with_plate(bed, plate, np.array([x0, y0, z0 + lift]), mass,
                      float(ctx["slider_friction"]))
     body = sim.bodies[0]
     first = int(body.members[0])
 
+    def bed_disp() -> float:
+        if not surface.any():
+            return 0.0
+        return float((sim.unwrapped_x(0)[:n][surface] - x_ref).mean())
+
     def sample() -> tuple[float, ...]:
         # the body's centre of mass, unwrapped by its members' periodic shifts (whole cells)
         c = body.com + sim.unwrap[:, first]
-        return (sim.time, *c.tolist(), *body.vel.tolist())
+        return (sim.time, *c.tolist(), *body.vel.tolist(), bed_disp())
 
-    follow = int(ctx["steps"]) - relax_steps
+    follow = int(ctx["steps"]) - pre
     sample_every = max(1, int(ctx["sample_every"]))
     slide_limit, stop_distance = float(ctx["slide_limit"]), float(ctx["stop_distance"])
+    fail_disp = float(ctx["bed_fail_disp"])
     stop_steps = int(ctx["stop_steps"])
     rows = [sample()]
     x_start = rows[0][1]
     # the anchor: where and when the plate last moved more than stop_distance from the previous
     # one (creation counts); stopped once it stayed that close to it for stop_steps steps
     anchor, anchor_step = np.array(rows[0][1:4]), 0
-    outcome = Outcome("ok", "", relax_steps + follow)
+    outcome = Outcome("ok", "", pre + follow)
     for s in range(1, follow + 1):
         reason = scenes.step_checked(sim)
         if not reason and (s % every == 0 or s == follow):
             reason = sim.check()
         if reason:
-            outcome = Outcome("unstable", reason, relax_steps + s)
+            outcome = Outcome("unstable", reason, pre + s)
             break
         if s % sample_every and s != follow:
             continue
         rows.append(sample())
-        # the criteria at samples only, as the other decks (their chunked runs)
+        # the criteria at samples only, as the other decks (their chunked runs), in their order
         if rows[-1][1] - x_start >= slide_limit:
-            outcome = Outcome("ok", f"slid at step {relax_steps + s}", relax_steps + s)
+            outcome = Outcome("ok", f"slid at step {pre + s}", pre + s)
+            break
+        if rows[-1][-1] > fail_disp:
+            outcome = Outcome("ok", f"bed failed at step {pre + s}", pre + s)
             break
         pos = np.array(rows[-1][1:4])
         if float((pos - anchor) @ (pos - anchor)) > stop_distance**2:
             anchor, anchor_step = pos, s
         elif s - anchor_step >= stop_steps:
-            outcome = Outcome("ok", f"stopped at step {relax_steps + s}", relax_steps + s)
+            outcome = Outcome("ok", f"stopped at step {pre + s}", pre + s)
             break
     return outcome, {"series": pd.DataFrame(rows, columns=list(SERIES))}
