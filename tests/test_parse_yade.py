@@ -110,12 +110,22 @@ def test_tilt_run_gives_series_only(tmp_path: Path) -> None:
 
 
 def test_slider_run_gives_the_plate_series(tmp_path: Path) -> None:
-    _table(tmp_path / "out_series.txt", "time x y z vx vy vz",
-           [[0.0, 0.018, 0.024, 0.028, 0, 0, 0], [0.005, 0.0181, 0.024, 0.0279, 0.02, 0, -0.04]])
+    _table(tmp_path / "out_series.txt", "time x y z vx vy vz bed_disp",
+           [[0.0, 0.018, 0.024, 0.028, 0, 0, 0, 1e-6],
+            [0.005, 0.0181, 0.024, 0.0279, 0.02, 0, -0.04, 2e-6]])
     tables = parse_rundir(tmp_path)
     assert list(tables) == ["series"]
-    assert list(tables["series"].columns) == ["time", "x", "y", "z", "vx", "vy", "vz"]
-    assert tables["series"].vz.iloc[-1] == -0.04
+    assert list(tables["series"].columns) == ["time", "x", "y", "z", "vx", "vy", "vz",
+                                              "bed_disp"]
+    assert tables["series"].vz.iloc[-1] == -0.04 and tables["series"].bed_disp.iloc[-1] == 2e-6
+
+
+def test_slider_series_without_bed_disp_is_an_error(tmp_path: Path) -> None:
+    # the contract's slider series carries bed_disp: a deck that lost it is refused
+    _table(tmp_path / "out_series.txt", "time x y z vx vy vz",
+           [[0.0, 0.018, 0.024, 0.028, 0, 0, 0]])
+    with pytest.raises(YadeOutputError, match="header"):
+        parse_rundir(tmp_path)
 
 
 def test_bed_series_without_grains_is_an_error(tmp_path: Path) -> None:

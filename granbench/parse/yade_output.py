@@ -14,8 +14,8 @@ part of it).
 Scenes write the same kind of text (one `# col ...` header, numbers): out_grains.txt
 `# id x y z vx vy vz radius` (bed: final state, x y wrapped into the box when periodic) and
 out_series.txt `# time ke` (bed), `# time theta_deg ke surface_disp` (tilt) or
-`# time x y z vx vy vz` (slider: the plate's centre of mass, x unwrapped, time from the plate's
-creation).
+`# time x y z vx vy vz bed_disp` (slider: the plate's centre of mass, x unwrapped, time from
+the plate's creation; the mean unwrapped x displacement of the bed's `surface` grains).
 """
 
 from __future__ import annotations
@@ -33,7 +33,8 @@ FILENAME = "particles.txt"
 GRAINS_FILE, GRAINS_COLUMNS = "out_grains.txt", ("id", "x", "y", "z", "vx", "vy", "vz", "radius")
 SERIES_FILE = "out_series.txt"
 SERIES_COLUMNS = (("time", "ke"), ("time", "theta_deg", "ke", "surface_disp"),
-                  ("time", "x", "y", "z", "vx", "vy", "vz"), ("time", "load", "slope_deg", "ke"))
+                  ("time", "x", "y", "z", "vx", "vy", "vz", "bed_disp"),
+                  ("time", "load", "slope_deg", "ke"))
 
 
 class YadeOutputError(GranbenchError):
