@@ -12,8 +12,10 @@ LIGGGHTS plates at 55 deg agreed to 0.1 mm for 0.14 s, then parted after a bump,
 one slid). Whether the plate slides or stops is what the physics fixes when the case is far
 from its threshold: the heavy plate (P* = 5) at 10 deg stops on the free bed; on glued grains
 the plate with the default contact friction (0.30, the paper's glued-bead friction 0.40)
-stops at 8 deg and slides at 35 deg, and the frictionless one slides at 30 deg. Those outcome
-classes are asserted here; distances and times are printed (pytest -s) for the record.
+stops at 8 deg and slides at 35 deg, and the frictionless one slides at 30 deg; a free bed
+inclined to 55 deg fails by itself (bed_failed) and the frictionless plate followed 0.02 s only
+is undecided. Those outcome classes are asserted here; distances and times are printed
+(pytest -s) for the record.
 
 Marked liggghts and yade; skipped unless both are installed. One cache for the module: each
 engine's bed is prepared once and reused by its three cases (~2 min in all, most of it the
@@ -28,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from slider_checks import BED_FAIL_CASE, SLIDER_L_STAR
 
 from granbench.engines import liggghts, reference, yade
 from granbench.scenes.run import prepare_bed, run_scene
@@ -45,17 +48,26 @@ pytestmark = [
 
 # the engines' own slider tests' small case (tests/test_*_scenes.py); depth 4 d as YADE's
 SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6,
-              sigma_star=9.0, max_time_s=0.5)
-# name: (overrides, glued bed, expected outcome)
+              sigma_star=9.0, max_time_s=0.5, l_star=SLIDER_L_STAR)
+
+
+def at_once(theta: float) -> dict[str, float]:
+    """Glued grains cannot creep: gravity turns to theta at once, no rest, no incline."""
+    return dict(theta_a_deg=theta, delta_theta_deg=0.0, theta_start_deg=theta,
+                incline_rest_s=0.0)
+
+
+# name: (overrides, glued bed, expected outcome). The heavy plate is followed up to 1 s: YADE's
+# stopped at 0.49 s, too close to 0.5 s to tell from time running out.
 CASES: dict[str, tuple[dict[str, float], bool, str]] = {
-    "heavy-10deg": (dict(theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0), False,
-                    "stopped"),
-    "glued-8deg": (dict(theta_a_deg=8.0, delta_theta_deg=0.0, sigma_star=16.0,
-                        max_time_s=1.0), True, "stopped"),
-    "glued-35deg": (dict(theta_a_deg=35.0, delta_theta_deg=0.0, sigma_star=16.0,
-                         max_time_s=1.0), True, "slid"),
-    "glued-30deg-mu0": (dict(theta_a_deg=30.0, delta_theta_deg=0.0, slider_friction=0.0),
-                        True, "slid"),
+    "heavy-10deg": (dict(theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0, max_time_s=1.0),
+                    False, "stopped"),
+    "glued-8deg": (dict(**at_once(8.0), sigma_star=16.0, max_time_s=1.0), True, "stopped"),
+    "glued-35deg": (dict(**at_once(35.0), sigma_star=16.0, max_time_s=1.0), True, "slid"),
+    "glued-30deg-mu0": (dict(**at_once(30.0), slider_friction=0.0), True, "slid"),
+    "bed-55deg": (BED_FAIL_CASE, False, "bed_failed"),
+    "glued-30deg-mu0-0.02s": (dict(**at_once(30.0), slider_friction=0.0, max_time_s=0.02),
+                              True, "undecided"),
 }
 TIMEOUT_S = 300.0
 
@@ -104,7 +116,10 @@ def test_same_outcome_class_on_every_engine(results: dict[str, dict[str, Any]], 
     assert set(got.values()) == {expected}, f"{case}: {detail}"
     for name, row in results.items():
         s = row[case]
-        if expected == "slid":  # ended at the slide criterion, before max_time
-            assert s["t_end"] < SLIDER["max_time_s"], (name, s)
-        else:  # stopped within a couple of grains (the first hollow that holds it)
+        max_time = CASES[case][0].get("max_time_s", SLIDER["max_time_s"])
+        if expected in ("slid", "bed_failed"):  # ended at its criterion, before max_time
+            assert s["t_end"] < max_time, (name, s)
+        elif expected == "stopped":  # within a couple of grains (the first hollow that holds it)
             assert 0.0 <= s["distance_d"] < 2.0, (name, s)
+        else:  # undecided: ran to max_time, short of l*
+            assert s["t_end"] > 0.5 * max_time and s["distance_d"] < SLIDER_L_STAR, (name, s)

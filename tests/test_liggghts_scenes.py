@@ -12,7 +12,19 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from slider_checks import GLUED_CASES, check_glued, check_series, glued_params, glued_run
+from slider_checks import (
+    BED_FAIL_CASE,
+    GLUED_CASES,
+    SLIDER_L_STAR,
+    check_bed_failed,
+    check_glued,
+    check_heavy,
+    check_undecided,
+    free_run,
+    glued_params,
+    glued_run,
+    undecided_params,
+)
 
 from granbench.engines.liggghts import ENGINE
 from granbench.scenes.run import run_scene
@@ -112,7 +124,7 @@ def test_tilt_avalanches_and_reruns_identically(cache: Path, tmp_path: Path) -> 
 # --- slider -------------------------------------------------------------------------------------
 # One bed for every slider test (theta, P*, friction are not bed parameters: same bed key)
 SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=3.0, diameter_m=6e-3, young_pa=5e6,
-              sigma_star=9.0, max_time_s=0.5)
+              sigma_star=9.0, max_time_s=0.5, l_star=SLIDER_L_STAR)
 
 
 @pytest.fixture(scope="module")
@@ -138,17 +150,30 @@ def test_tilt_on_two_mpi_ranks(cache: Path, tmp_path: Path) -> None:
 
 
 def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> None:
-    p = SliderParams(**SLIDER, theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0)
-    r = run_scene("slider", ENGINE, p, tmp_path, timeout_s=300)
-    assert r.run.ok, r.run.message + "\n" + r.run.log_tail
-    s = r.summary
-    assert s["theta_deg"] == pytest.approx(10.0) and s["outcome"] == "stopped"
-    assert 0.0 <= s["distance_d"] < p.l_star
-    # it rattles in place: the stop criterion (a displacement over stop_time) ends the run early
-    assert r.tables["series"].time.iloc[-1] < p.max_time_s - p.stop_time_s
+    # max_time 1 s as the other engines' test (YADE's plate stopped at 0.49 s); here it stops
+    # long before either
+    p = SliderParams(**{**SLIDER, "max_time_s": 1.0}, theta_a_deg=28.0, delta_theta_deg=18.0,
+                     p_star=5.0)
+    s, series = free_run(ENGINE, p, tmp_path)
+    # measured: 1.13 d, stopped at 0.23 s; the bed's surface away from it crept 0.10 d
+    check_heavy(s, series, p)
+    assert 0.0 <= s["distance_d"] < 2.0
     # the 19x-dense plate (P* = 5) presses into the soft bed: a track, but less than a grain
     assert 0.0 < s["track_depth_m"] < p.diameter_m
-    check_series(r.tables["series"], p)
+
+
+def test_bed_inclined_past_its_avalanche_angle_fails(shared: Path, tmp_path: Path) -> None:
+    # measured: the surface away from the plate had moved 4.2 d when the plate was created
+    p = SliderParams(**SLIDER, **BED_FAIL_CASE)
+    s, series = free_run(ENGINE, p, tmp_path)
+    check_bed_failed(s, series, p)
+
+
+def test_too_short_a_run_is_undecided(shared: Path, tmp_path: Path) -> None:
+    # measured: 0.17 d in the 0.02 s, at 0.12 m/s
+    p = undecided_params(SLIDER)
+    s, series = glued_run(ENGINE, p, tmp_path)
+    check_undecided(s, series, p)
 
 
 @pytest.mark.parametrize("theta, mu, sigma_star, outcome", GLUED_CASES)

@@ -12,7 +12,19 @@ import math
 
 import pandas as pd
 import pytest
-from slider_checks import GLUED_CASES, check_glued, check_series, glued_params, glued_run
+from slider_checks import (
+    BED_FAIL_CASE,
+    GLUED_CASES,
+    SLIDER_L_STAR,
+    check_bed_failed,
+    check_glued,
+    check_heavy,
+    check_undecided,
+    free_run,
+    glued_params,
+    glued_run,
+    undecided_params,
+)
 
 from granbench.engines.reference import ENGINE
 from granbench.params import validate
@@ -86,7 +98,7 @@ def test_tilt_avalanche_angle_is_deterministic(cache, monkeypatch):
 # not bed parameters: the same bed key); preparing it takes ~25 s, a run on glued grains 3-6 s,
 # the free heavy plate a few s (it stops early: see below).
 SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6,
-              sigma_star=9.0, max_time_s=0.5)
+              sigma_star=9.0, max_time_s=0.5, l_star=SLIDER_L_STAR)
 
 
 @pytest.fixture(scope="module")
@@ -101,21 +113,35 @@ def shared(slider_cache, monkeypatch):
 
 
 def test_heavy_slider_stops_on_a_gentle_slope(shared, tmp_path):
-    p = validate(SliderParams(**SLIDER, theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0))
-    r = scene_run.run_scene("slider", ENGINE, p, tmp_path, timeout_s=300)
-    assert r.run.status is RunStatus.OK, (r.run.message, r.run.log_tail)
-    s = r.summary
-    print(f"heavy slider: {s['outcome']} after {s['distance_d']:.2f} d, track "
-          f"{s['track_depth_m'] / p.diameter_m:.2f} d, {r.run.wall_s:.1f} s")
-    assert s["theta_deg"] == pytest.approx(10.0) and s["outcome"] == "stopped"
-    # measured: 0.73 d, then it rattles in place with the bed's grains: its speed stays above
-    # the stop speed, its position does not move, so the stop criterion (a displacement over
-    # stop_time) ends the run before max_time
+    # max_time 1 s: the plate stops by itself well before (the same run to that point with
+    # any max_time), so an outcome decided near max_time cannot come out undecided
+    p = validate(SliderParams(**{**SLIDER, "max_time_s": 1.0}, theta_a_deg=28.0,
+                              delta_theta_deg=18.0, p_star=5.0))
+    s, series = free_run(ENGINE, p, tmp_path)
+    print(f"heavy slider: {s['outcome']} after {s['distance_d']:.2f} d at "
+          f"{series.time.iloc[-1]:.3f} s, track {s['track_depth_m'] / p.diameter_m:.2f} d, "
+          f"bed {s['bed_disp_d']:.3f} d")
+    check_heavy(s, series, p)
+    # measured: 1.23 d at 0.25 s (the bed surface away from it crept 0.10 d), then it rattles
+    # in place with the bed's grains: its speed stays above the stop speed, its position does
+    # not move, so the stop criterion (a displacement over stop_time) ends the run
     assert 0.0 <= s["distance_d"] < 2.0
-    assert r.tables["series"].time.iloc[-1] < p.max_time_s - p.stop_time_s
-    # the 19x-dense plate (P* = 5) presses into the soft bed: a track (0.35 d), less than a grain
+    # the 19x-dense plate (P* = 5) presses into the soft bed: a track (0.48 d), less than a grain
     assert 0.0 < s["track_depth_m"] < p.diameter_m
-    check_series(r.tables["series"], p)
+
+
+def test_bed_inclined_past_its_avalanche_angle_fails(shared, tmp_path):
+    p = validate(SliderParams(**SLIDER, **BED_FAIL_CASE))
+    s, series = free_run(ENGINE, p, tmp_path)
+    print(f"bed past theta_a: {s['outcome']}, surface moved {s['bed_disp_d']:.2f} d")
+    check_bed_failed(s, series, p)
+
+
+def test_too_short_a_run_is_undecided(shared, tmp_path):
+    p = validate(undecided_params(SLIDER))
+    s, series = glued_run(ENGINE, p, tmp_path)
+    print(f"short run: {s['outcome']} after {s['distance_d']:.2f} d")
+    check_undecided(s, series, p)
 
 
 @pytest.mark.parametrize("theta, mu, sigma_star, outcome", GLUED_CASES)

@@ -13,7 +13,19 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from slider_checks import GLUED_CASES, check_glued, check_series, glued_params, glued_run
+from slider_checks import (
+    BED_FAIL_CASE,
+    GLUED_CASES,
+    SLIDER_L_STAR,
+    check_bed_failed,
+    check_glued,
+    check_heavy,
+    check_undecided,
+    free_run,
+    glued_params,
+    glued_run,
+    undecided_params,
+)
 
 from granbench import contact
 from granbench.engines.yade import ENGINE
@@ -115,7 +127,7 @@ def test_tilt_avalanches_between_15_and_40_deg_and_reruns_identically(
 # 12 x 8 d, ~390 grains, a 81-sphere Sigma* = 9 plate: the bed takes ~13 s, a free slider run
 # ~13 s, a run on glued grains ~2 s.
 SLIDER = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6,
-              sigma_star=9.0, max_time_s=0.5)
+              sigma_star=9.0, max_time_s=0.5, l_star=SLIDER_L_STAR)
 
 
 @pytest.fixture(scope="module")
@@ -130,18 +142,30 @@ def shared(slider_cache: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 
 def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> None:
-    p = SliderParams(**SLIDER, theta_a_deg=28.0, delta_theta_deg=18.0, p_star=5.0)
-    r = run_scene("slider", ENGINE, p, tmp_path, timeout_s=300)
-    assert r.run.ok, r.run.message + "\n" + r.run.log_tail
-    s = r.summary
-    assert s["theta_deg"] == pytest.approx(10.0) and s["outcome"] == "stopped"
-    # measured: 0.48 d, then it rattles in place at ~0.3 mm/s, above the stop speed, without
-    # moving: the stop criterion (a displacement over stop_time) ends the run before max_time
+    # max_time 1 s: measured, the plate crept 0.95 d in 0.12 s, then rattled in place at
+    # ~0.1 d/s, above the stop speed, without moving away: the stop criterion (a displacement
+    # over stop_time) held at 0.49 s, too close to 0.5 s to tell from time running out
+    p = SliderParams(**{**SLIDER, "max_time_s": 1.0}, theta_a_deg=28.0, delta_theta_deg=18.0,
+                     p_star=5.0)
+    s, series = free_run(ENGINE, p, tmp_path)
+    check_heavy(s, series, p)  # the bed's surface away from the plate crept 0.12 d
     assert 0.0 <= s["distance_d"] < 2.0
-    assert r.tables["series"].time.iloc[-1] < p.max_time_s - p.stop_time_s
     # the 19x-dense plate (P* = 5) presses into the soft bed: a track (0.3 d), less than a grain
     assert 0.0 < s["track_depth_m"] < p.diameter_m
-    check_series(r.tables["series"], p)
+
+
+def test_bed_inclined_past_its_avalanche_angle_fails(shared: Path, tmp_path: Path) -> None:
+    # measured: the surface away from the plate had moved 5.6 d when the plate was created
+    p = SliderParams(**SLIDER, **BED_FAIL_CASE)
+    s, series = free_run(ENGINE, p, tmp_path)
+    check_bed_failed(s, series, p)
+
+
+def test_too_short_a_run_is_undecided(shared: Path, tmp_path: Path) -> None:
+    # measured: 0.18 d in the 0.02 s, at 0.12 m/s
+    p = undecided_params(SLIDER)
+    s, series = glued_run(ENGINE, p, tmp_path)
+    check_undecided(s, series, p)
 
 
 @pytest.mark.parametrize("theta, mu, sigma_star, outcome", GLUED_CASES)
