@@ -182,3 +182,14 @@ def test_slider_on_glued_grains(shared: Path, tmp_path: Path, theta: float, mu: 
     p = glued_params(SLIDER, theta, mu, sigma_star)
     s, series = glued_run(ENGINE, p, tmp_path)
     check_glued(s, series, p, outcome)
+
+
+def test_slid_plate_is_followed_across_the_periodic_boundary(cache: Path, tmp_path: Path
+                                                             ) -> None:
+    """On the 12 d bed l* (at most L - a - 2 d) ends the slide before the plate's centre reaches
+    x = L; on a 24 d bed l* = 19 d takes it from x0 = 6 d past 24 d. fix rigid remaps the body
+    into the box: the series' x must stay unwrapped (no jump back by lx)."""
+    p = glued_params({**SLIDER, "length_d": 24.0, "l_star": 19.0}, 30.0, 0.0, 9.0)
+    s, series = glued_run(ENGINE, p, tmp_path)
+    check_glued(s, series, p, "slid")
+    assert series.x.iloc[-1] > p.lx  # crossed x = lx, counted on
