@@ -206,6 +206,11 @@ def cmd_run(args) -> int:
         raise InputError("--workers", f"expected an integer >= 1, got {args.workers}")
     n = len(study.points())
     engines = study.run_engines
+    if args.dry_run and study.design is not None:
+        print(_adaptive_plan(study))
+        for point in study.points():
+            print("  " + ", ".join(f"{k}={v}" for k, v in point.items()))
+        return 0
     if args.dry_run:
         k = len(engines)
         print(f"{study.name}: {study.scene} on {', '.join(engines)}, {n} grid points x "
@@ -220,6 +225,48 @@ def cmd_run(args) -> int:
                                scheduler=args.scheduler)
     print(f"{counts.get('ok', 0)} ok, {counts.get('failed', 0)} failed -> {study.out}")
     return 0
+
+
+def _adaptive_plan(study) -> str:
+    """What `--dry-run` says of an adaptive study: the first pass and the budget."""
+    d, n, k = study.design, len(study.points()), len(study.run_engines)
+    per = " per engine" if k > 1 else ""
+    tilt = (f" + up to {study.repeats} tilt runs{per} ({d.first_repeats} in the first pass)"
+            if study.theta_a == "tilt" else "")
+    return (f"{study.name}: {study.scene} on {', '.join(study.run_engines)}, adaptive: first "
+            f"pass {n} grid points x {d.first_repeats} packings = {d.first_pass(n)} runs{per}"
+            f"; then {d.first_repeats} more packings per round where the "
+            f"{100 * d.confidence:g} % interval contains a level "
+            f"({', '.join(f'{v:g}' for v in d.levels)}), up to {study.repeats} per point"
+            + (", new P* points by bisection" if d.refine else "")
+            + f"; budget {d.max_runs} runs{per} (full grid: {n * study.repeats}){tilt}"
+            f" -> {study.out}")
+
+
+def _adaptive_status(root: Path, engines: list[str], entries: dict) -> tuple[int, list[str]]:
+    """Runs left in the current rounds and one line per engine on where its design stands."""
+    from granbench.study.adaptive import REASONS, read_progress
+
+    progress, left, lines = read_progress(root), 0, []
+    for e in engines:
+        p = progress.get(e)
+        if p is None:
+            lines.append(f"  {e}: adaptive, not started")
+            continue
+        if p["finished"]:
+            lines.append(f"  {e}: adaptive, finished after round {p['round']}: {p['runs']} "
+                         f"runs of a budget of {p['max_runs']}, {p['points']} points "
+                         f"({p['refined']} added); {REASONS[p['reason']]}")
+            continue
+        done = sum(rid in entries for rid in p["round_ids"])
+        round_left = p["round_runs"] - done
+        left += round_left
+        lines.append(f"  {e}: adaptive, round {p['round']}: {round_left} of "
+                     f"{p['round_runs']} runs left in it; {p['runs_before'] + done} of "
+                     f"{p['max_runs']} budget runs done, "
+                     f"{p['max_runs'] - p['runs_before'] - done} "
+                     f"left; {p['undecided']} of {p['points']} points undecided")
+    return left, lines
 
 
 def _study_dir(path: Path) -> Path:
@@ -260,6 +307,11 @@ def cmd_status(args) -> int:
         return f"done {c['ok']}  failed {c['failed']}  pending {left}"
 
     total = {k: sum(c[k] for c in counts.values()) for k in ("ok", "failed")}
+    if spec.get("sampling"):  # adaptive: pending is what is left of the current rounds
+        left, lines = _adaptive_status(args.dir, engines, entries)
+        print(f"done {total['ok']}  failed {total['failed']}  pending {left}")
+        print("\n".join(lines))
+        return 0
     print(line(total, per_engine * len(engines)))
     if len(counts) > 1:
         width = max(len(e) for e in counts)

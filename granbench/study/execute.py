@@ -65,21 +65,28 @@ def scene_tasks(study: Study, engine: str, seed: int, theta_a: float | None, ver
     Delta-theta above the measured avalanche angle): those fail without running."""
     out, refused = [], []
     for point in study.points():
-        raw = {**study.fixed, **point, "seed": seed}
-        if theta_a is not None:  # drag has none
-            raw["theta_a_deg"] = theta_a
-        try:
-            p = catalog.params_for(study.scene, raw)
-        except InputError as exc:
-            rid = run_id(study.scene, engine, version, raw)
-            refused.append({"id": rid, "kind": study.scene, "engine": engine,
-                            "point": point, "params": raw, "status": "deck_error",
-                            "message": str(exc), "engine_version": version, "summary": {},
-                            "log_tail": "", "wall_s": 0.0, "host": socket.gethostname()})
-            continue
-        out.append(Task(study.scene, engine, version, seed, point, p,
-                        run_id(study.scene, engine, version, dataclasses.asdict(p))))
+        task = point_task(study, engine, seed, theta_a, version, point)
+        (out if isinstance(task, Task) else refused).append(task)
     return out, refused
+
+
+def point_task(study: Study, engine: str, seed: int, theta_a: float | None, version: str,
+               point: dict[str, Any]) -> Task | dict[str, Any]:
+    """The run of one point on packing `seed`, or the failed record of a point its theta_a
+    makes invalid."""
+    raw = {**study.fixed, **point, "seed": seed}
+    if theta_a is not None:  # drag has none
+        raw["theta_a_deg"] = theta_a
+    try:
+        p = catalog.params_for(study.scene, raw)
+    except InputError as exc:
+        rid = run_id(study.scene, engine, version, raw)
+        return {"id": rid, "kind": study.scene, "engine": engine, "point": point,
+                "params": raw, "status": "deck_error", "message": str(exc),
+                "engine_version": version, "summary": {}, "log_tail": "", "wall_s": 0.0,
+                "host": socket.gethostname()}
+    return Task(study.scene, engine, version, seed, point, p,
+                run_id(study.scene, engine, version, dataclasses.asdict(p)))
 
 
 @functools.cache
@@ -179,8 +186,20 @@ def run_study(study: Study, workers: int | None = None, retry_failed: bool = Fal
         store.root.joinpath("study.json").write_text(json.dumps(study.as_json(), indent=1))
         log(f"study {study.name}: scene {study.scene} on "
             + ", ".join(f"{e} ({versions[e]})" for e in engines)
-            + f", {len(study.points())} points x {study.repeats} packings -> {store.root}"
+            + f", {len(study.points())} points x "
+            + (f"{study.repeats} packings" if study.design is None else
+               f"{study.design.first_repeats} .. {study.repeats} packings (adaptive)")
+            + f" -> {store.root}"
             + ("" if scheduler is None else f" [{pool.describe()}]"))
+        if study.design is not None:  # rounds decided from the records: study/adaptive.py
+            from granbench.study.adaptive import run_adaptive
+
+            for e in engines:
+                run_adaptive(study, e, versions[e], pool, store, retry_failed, timeout_s,
+                             quiet, log)
+            store.reconcile_index()
+            store.write_h5()
+            return status_counts(store)
         seeds = range(study.repeats)
         tilts = [tilt_task(study, e, s, versions[e]) for e in engines for s in seeds] \
             if study.theta_a == "tilt" else []

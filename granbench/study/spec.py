@@ -8,6 +8,12 @@
     repeats = 4                 # packings (seeds 0 .. repeats-1)
     nprocs = 1                  # processes per run: LIGGGHTS MPI ranks, YADE threads
     theta_a = "tilt"            # avalanche angle per packing from the tilt scene, or a number
+    # sampling = "adaptive"     # instead of the full grid (slider; docs/sampling.md):
+    # levels = [0.4]            #   iso-levels to decide each point against
+    # confidence = 0.95         #   of the Wilson intervals
+    # first_repeats = 4         #   packings per point in the first pass (repeats: the cap)
+    # max_runs = 300            #   budget of scene runs per engine
+    # refine = true             #   new P* points by bisection in log P* across a level
     [fixed]                     # scene parameters shared by every run
     length_d = 12.0
     [grid]                      # lists of values; every combination is a grid point
@@ -23,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,8 +41,11 @@ from granbench.errors import InputError
 from granbench.params import fields_of, with_overrides
 from granbench.scenes.bed import BedParams
 from granbench.scenes.tilt import TiltParams
+from granbench.study.sampling import Design
 
-STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out", "nprocs"}
+STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out", "nprocs",
+              "sampling", "levels", "confidence", "first_repeats", "max_runs", "refine"}
+ADAPTIVE_KEYS = ("levels", "confidence", "first_repeats", "max_runs", "refine")
 SWEEPABLE_SCENES = ("slider", "point-load", "drag")
 # how each scene gets its avalanche angle: measured by the tilt scene on the run's own 3D bed
 # ("tilt"), or a number; the 2D point-load layer has no tilt scene; drag is horizontal
@@ -56,6 +66,7 @@ class Study:
     tilt: dict[str, Any] = field(default_factory=dict)
     selected: tuple[str, ...] = ()  # the engines this invocation runs (`--engine`): default all
     nprocs: int = 1  # processes (LIGGGHTS MPI ranks) or threads (YADE) per run
+    design: Design | None = None  # sampling = "adaptive": how packings are given out
 
     @property
     def run_engines(self) -> tuple[str, ...]:
@@ -65,6 +76,8 @@ class Study:
         """What study.json records: the file's definition, every engine included."""
         doc = dataclasses.asdict(self)
         doc.pop("selected")
+        if doc.pop("design") is not None:  # grid studies keep their study.json as before
+            doc["sampling"] = {"mode": "adaptive", **doc_design(self.design)}
         doc["engines"] = list(self.engines)
         if len(self.engines) == 1:
             doc["engine"] = self.engines[0]  # readers of single-engine studies keep working
@@ -74,6 +87,11 @@ class Study:
         keys = sorted(self.grid)
         return [dict(zip(keys, values, strict=True))
                 for values in itertools.product(*(self.grid[k] for k in keys))]
+
+
+def doc_design(design: Design | None) -> dict[str, Any]:
+    return {} if design is None else {**dataclasses.asdict(design),
+                                      "levels": list(design.levels)}
 
 
 def default_engine() -> str:
@@ -146,6 +164,61 @@ def _nprocs(path: Path, head: dict[str, Any], override: int | None,
     return value
 
 
+def _number(path: Path, key: str, value: Any, lo: float, hi: float, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not lo < value < hi:
+        raise _err(path, f"study.{key}", f"expected {what} in ({lo:g}, {hi:g}), got {value!r}")
+    return float(value)
+
+
+def _int(path: Path, key: str, value: Any, lo: int, hi: int, why: str = "") -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise _err(path, f"study.{key}", f"expected an integer in [{lo}, {hi}]{why}, "
+                   f"got {value!r}")
+    return value
+
+
+def _design(path: Path, head: dict[str, Any], scene: str, grid: dict[str, list[Any]],
+            repeats: int, n_points: int) -> Design | None:
+    """The adaptive design of `sampling = "adaptive"`, checked against the grid: the first
+    pass (every point, `first_repeats` packings) must fit in the budget `max_runs`."""
+    mode = head.get("sampling", "grid")
+    if mode not in ("grid", "adaptive"):
+        raise _err(path, "study.sampling", f"{mode!r} is not allowed; one of grid, adaptive")
+    if mode == "grid":
+        for key in ADAPTIVE_KEYS:
+            if key in head:
+                raise _err(path, f"study.{key}", 'only with sampling = "adaptive"; remove '
+                           "the key or set sampling")
+        return None
+    if scene != "slider":
+        raise _err(path, "study.sampling", f'"adaptive" needs the slider scene\'s '
+                   f"slid / stopped outcome; scene {scene} has none: use grid")
+    levels = head.get("levels", [0.4])
+    if not isinstance(levels, list) or not levels:
+        raise _err(path, "study.levels", f"expected a non-empty list of probabilities in "
+                   f"(0, 1), got {levels!r}")
+    levels = [_number(path, "levels", v, 0.0, 1.0, "probabilities") for v in levels]
+    confidence = _number(path, "confidence", head.get("confidence", 0.95), 0.5, 1.0,
+                         "a confidence level")
+    first = _int(path, "first_repeats", head.get("first_repeats", min(4, repeats)), 1,
+                 repeats, " (at most study.repeats, the packings a point can get)")
+    refine = head.get("refine", False)
+    if not isinstance(refine, bool):
+        raise _err(path, "study.refine", f"expected true or false, got {refine!r}")
+    if refine and len(grid.get("p_star", [])) < 2:
+        raise _err(path, "study.refine", "bisects in P*: needs grid.p_star with at least "
+                   "2 values")
+    first_pass = n_points * first
+    full = n_points * repeats
+    budget = head.get("max_runs", full)
+    if isinstance(budget, int) and not isinstance(budget, bool) and budget < first_pass:
+        raise _err(path, "study.max_runs", f"{budget} is too small for the first pass "
+                   f"({n_points} points x {first} packings = {first_pass} runs); allowed: "
+                   f">= {first_pass}")
+    budget = _int(path, "max_runs", budget, first_pass, 10 ** 9)
+    return Design(tuple(sorted(set(levels))), confidence, first, repeats, budget, refine)
+
+
 def load(path: Path, engine: str | None = None, out: str | None = None,
          nprocs: int | None = None) -> Study:
     """`engine`, `out`, `nprocs`: the command line's overrides of the file's values."""
@@ -189,9 +262,11 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
             raise _err(path, f"grid.{key}", "expected a non-empty list of values")
+    n_points = math.prod(len(v) for v in grid.values())
+    design = _design(path, head, scene, grid, repeats, n_points)
     study = Study(str(path), head.get("name", path.stem), scene, engines, repeats, theta_a,
                   out or head.get("out", f"results/{path.stem}"), fixed, grid, tilt,
-                  selected, _nprocs(path, head, nprocs, selected or engines))
+                  selected, _nprocs(path, head, nprocs, selected or engines), design)
     try:
         with_overrides(TiltParams(), tilt)
     except InputError as exc:

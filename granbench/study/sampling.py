@@ -1,0 +1,284 @@
+"""Adaptive sampling of a slider study: packings go where the sliding probability is uncertain.
+
+Round 0 gives `first_repeats` packings (seeds 0 ..) to every grid point. Each later round gives
+`first_repeats` more packings to every point whose Wilson interval at `confidence` still
+contains one of the iso-levels, up to `max_repeats` per point, and (with `refine`) first
+packings to new P* points at the geometric mean of neighbours whose estimates lie on either
+side of a level. It stops when no point asks for more, or when `max_runs` is spent.
+
+Everything here is a pure function of the outcomes already known: `replay` rebuilds the
+rounds from the start each time, and a round's tasks depend only on the outcomes of the rounds
+before it, never on the order in which runs finished. A killed study therefore resumes into
+exactly the runs it would have made, and a Dask cluster makes the same runs as local threads.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import optimize, stats
+
+DECIDED = ("slid", "stopped")  # run outcomes that count in phi; others are settled, not decided
+P_KEY = "p_star"
+REFINE_DEPTH = 2  # new P* gaps no finer than the grid's finest gap / 2**REFINE_DEPTH
+
+PointKey = tuple[tuple[str, Any], ...]  # a point as sorted (key, value) pairs: hashable
+Task = tuple[PointKey, int]  # (point, seed)
+# outcome of (point, seed): "slid" / "stopped", another string for a settled run that decided
+# nothing (failed, undecided, bed_failed, skipped), None for a run not recorded yet
+OutcomeFn = Callable[[PointKey, int], str | None]
+
+
+@dataclass(frozen=True)
+class Design:
+    levels: tuple[float, ...] = (0.4,)
+    confidence: float = 0.95
+    first_repeats: int = 4
+    max_repeats: int = 16  # packings per point at most (the study's `repeats`)
+    max_runs: int = 10 ** 9  # runs of the study's scene per engine
+    refine: bool = False
+
+    def first_pass(self, n_points: int) -> int:
+        return n_points * self.first_repeats
+
+
+@dataclass
+class Tally:
+    runs: int = 0  # settled runs (seeds 0 .. runs-1 given)
+    n: int = 0  # decided runs
+    k: int = 0  # slid
+
+    @property
+    def phi(self) -> float:
+        return self.k / self.n if self.n else math.nan
+
+
+@dataclass
+class Plan:
+    """Where a study stands: the current round, its tasks, what is left of it."""
+
+    round: int
+    tasks: list[Task]  # every task of the current round
+    todo: list[Task]  # those not settled yet (empty: finished)
+    runs: int  # settled runs over every round
+    tallies: dict[PointKey, Tally]
+    reason: str = ""  # why it finished: "decided", "cap", "budget"
+    refined: list[PointKey] = field(default_factory=list)  # points added by bisection
+
+    @property
+    def finished(self) -> bool:
+        return not self.todo
+
+    def undecided(self, design: Design) -> list[PointKey]:
+        return [p for p, t in self.tallies.items() if not decided(t, design)]
+
+
+def key_of(point: dict[str, Any]) -> PointKey:
+    return tuple(sorted(point.items()))
+
+
+@functools.lru_cache(maxsize=65536)
+def interval(k: int, n: int, confidence: float) -> tuple[float, float]:
+    """Wilson score interval (scipy); (0, 1) without a decided run."""
+    if n == 0:
+        return 0.0, 1.0
+    ci = stats.binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def decided(t: Tally, design: Design) -> bool:
+    """Whether the point's interval lies wholly on one side of every level."""
+    lo, hi = interval(t.k, t.n, design.confidence)
+    return all(not lo <= level <= hi for level in design.levels)
+
+
+def _closeness(t: Tally, design: Design) -> float:
+    """Distance of phi from the nearest level in standard errors (smaller: more uncertain);
+    the estimate is shrunk ((k + 1/2) / (n + 1)) so that 0/n and n/n have a finite error."""
+    p = (t.k + 0.5) / (t.n + 1.0)
+    se = math.sqrt(p * (1.0 - p) / (t.n + 1.0))
+    return min(abs(p - level) for level in design.levels) / se
+
+
+def _rows(points: Iterable[PointKey]) -> dict[PointKey, list[PointKey]]:
+    """Points grouped by every key but P*, each group sorted by P*."""
+    rows: dict[PointKey, list[PointKey]] = {}
+    for p in points:
+        rows.setdefault(tuple(kv for kv in p if kv[0] != P_KEY), []).append(p)
+    return {r: sorted(ps, key=lambda p: dict(p)[P_KEY]) for r, ps in rows.items()}
+
+
+def min_log_gap(grid: Iterable[PointKey]) -> float:
+    """The finest bisection allowed: the grid's finest log10 P* gap / 2**REFINE_DEPTH."""
+    values = sorted({float(dict(p)[P_KEY]) for p in grid})
+    gaps = [math.log10(b / a) for a, b in zip(values, values[1:], strict=False)]
+    return min(gaps) / 2 ** REFINE_DEPTH if gaps else math.inf
+
+
+def _with_p(p: PointKey, value: float) -> PointKey:
+    return tuple((k, value if k == P_KEY else v) for k, v in p)
+
+
+def bisections(points: list[PointKey], tallies: dict[PointKey, Tally], design: Design,
+               min_gap: float) -> list[tuple[float, PointKey]]:
+    """New P* points, each with the phi change across its pair (larger first): the geometric
+    mean of neighbours in a row whose estimates lie on either side of a level, as long as
+    the halves stay at least `min_gap` decades wide. Rounded to 4 significant digits."""
+    known = set(points)
+    out = []
+    for row in _rows(points).values():
+        for a, b in zip(row, row[1:], strict=False):
+            ta, tb = tallies[a], tallies[b]
+            if not (ta.n and tb.n):
+                continue
+            lo, hi = sorted((ta.phi, tb.phi))
+            if not any(lo < level <= hi for level in design.levels):
+                continue
+            pa, pb = float(dict(a)[P_KEY]), float(dict(b)[P_KEY])
+            if math.log10(pb / pa) / 2 < min_gap:
+                continue
+            mid = _with_p(a, float(f"{math.sqrt(pa * pb):.4g}"))
+            if mid not in known and pa < dict(mid)[P_KEY] < pb:
+                out.append((hi - lo, mid))
+                known.add(mid)
+    return sorted(out, key=lambda c: -c[0])
+
+
+def superseded(points: list[PointKey], tallies: dict[PointKey, Tally], design: Design,
+                n_grid: int) -> set[PointKey]:
+    """Points a bisection has made redundant: next to a refined point, yet no longer one end
+    of a pair of neighbours on either side of a level (the crossing is localized closer)."""
+    refined = set(points[n_grid:])
+    bracket: set[PointKey] = set()
+    near: set[PointKey] = set()
+    for row in _rows(points).values():
+        for a, b in zip(row, row[1:], strict=False):
+            if a in refined or b in refined:
+                near |= {a, b}
+            ta, tb = tallies[a], tallies[b]
+            if ta.n and tb.n:
+                lo, hi = sorted((ta.phi, tb.phi))
+                if any(lo < level <= hi for level in design.levels):
+                    bracket |= {a, b}
+    return near - bracket
+
+
+def next_round(design: Design, points: list[PointKey], tallies: dict[PointKey, Tally],
+               used: int, min_gap: float, n_grid: int | None = None
+               ) -> tuple[list[Task], list[PointKey], str]:
+    """The next round's tasks and new points from the tallies of the rounds so far, or no
+    tasks and the reason to stop. Under a short budget the most uncertain points go first
+    (new points count as the most uncertain), ties in the order of `points`."""
+    wants: list[tuple[float, int, PointKey, int]] = []  # (priority, order, point, more)
+    capped = 0
+    n_grid = len(points) if n_grid is None else n_grid
+    dropped = superseded(points, tallies, design, n_grid) if design.refine else set()
+    for i, p in enumerate(points):
+        t = tallies[p]
+        if t.n == 0 or decided(t, design) or p in dropped:
+            continue  # (no decided run after a pass: it will not learn)
+        if t.runs >= design.max_repeats:
+            capped += 1
+            continue
+        wants.append((_closeness(t, design), i, p,
+                      min(design.first_repeats, design.max_repeats - t.runs)))
+    new = bisections(points, tallies, design, min_gap) if design.refine else []
+    for j, (_change, p) in enumerate(new):
+        wants.append((-1.0, len(points) + j, p, min(design.first_repeats,
+                                                     design.max_repeats)))
+    if not wants:
+        return [], [], "cap" if capped else "decided"
+    budget = design.max_runs - used
+    if budget <= 0:
+        return [], [], "budget"
+    tasks: list[Task] = []
+    added: list[PointKey] = []
+    for _prio, _order, p, more in sorted(wants, key=lambda w: (w[0], w[1])):
+        start = tallies[p].runs if p in tallies else 0
+        take = min(more, budget - len(tasks))
+        if take <= 0:
+            break
+        tasks += [(p, s) for s in range(start, start + take)]
+        if p not in tallies:
+            added.append(p)
+    return tasks, added, ""
+
+
+def replay(design: Design, grid: list[dict[str, Any]], outcome: OutcomeFn) -> Plan:
+    """Rebuild the rounds from the outcomes known so far: the first round with a run not yet
+    settled is the current one (its `todo`); when every round is settled the plan is
+    finished and says why."""
+    points = [key_of(p) for p in grid]
+    tallies = {p: Tally() for p in points}
+    gap = min_log_gap(points) if design.refine and all(
+        P_KEY in dict(p) for p in points) else math.inf
+    tasks: list[Task] = [(p, s) for p in points for s in range(design.first_repeats)]
+    refined: list[PointKey] = []
+    used, r = 0, 0
+    while True:
+        results = [(task, outcome(*task)) for task in tasks]
+        todo = [task for task, o in results if o is None]
+        if todo:
+            return Plan(r, tasks, todo, used + len(tasks) - len(todo), tallies,
+                        refined=refined)
+        for (p, _seed), o in results:
+            t = tallies[p]
+            t.runs += 1
+            if o in DECIDED:
+                t.n += 1
+                t.k += o == "slid"
+        used += len(tasks)
+        tasks, added, reason = next_round(design, points, tallies, used, gap, len(grid))
+        if not tasks:
+            return Plan(r, [], [], used, tallies, reason, refined)
+        for p in added:
+            points.append(p)
+            tallies[p] = Tally()
+        refined += added
+        r += 1
+
+
+def as_point(p: PointKey) -> dict[str, Any]:
+    return dict(p)
+
+
+def crossings(xs: list[float], phis: list[float], level: float) -> tuple[float, float]:
+    """Where a piecewise-linear phi(x) first rises through `level` and last falls through it
+    (x = log10 P*); NaN for a side without a crossing. Points without an estimate (NaN) are
+    left out, so every point enters with whatever packings it got."""
+    pts = [(x, f) for x, f in sorted(zip(xs, phis, strict=True)) if f == f]
+    up = down = math.nan
+    for (x0, f0), (x1, f1) in zip(pts, pts[1:], strict=False):
+        if f0 < level <= f1 and math.isnan(up):
+            up = x0 + (level - f0) / (f1 - f0) * (x1 - x0)
+        if f0 >= level > f1:
+            down = x0 + (f0 - level) / (f0 - f1) * (x1 - x0)
+    return up, down
+
+
+def monotone_crossings(xs: list[float], ks: list[int], ns: list[int], level: float
+                       ) -> tuple[float, float]:
+    """The iso-line of a window-shaped phi(x) (rising, then falling) with every point weighted
+    by its own packings: phi rises up to the point of largest phi and falls after it, so each
+    side is fitted by weighted isotonic regression (pooling neighbours that disagree with the
+    shape, as close refined points with few packings do), then `crossings` of the fit."""
+    order = np.argsort(xs)
+    x = np.asarray(xs, float)[order]
+    n = np.asarray(ns, float)[order]
+    k = np.asarray(ks, float)[order]
+    good = n > 0
+    x, n, k = x[good], n[good], k[good]
+    if not len(x):
+        return math.nan, math.nan
+    phi = k / n
+    ties = np.flatnonzero(phi == phi.max())
+    j = int(ties[len(ties) // 2])
+    left = optimize.isotonic_regression(phi[:j + 1], weights=n[:j + 1], increasing=True).x
+    right = optimize.isotonic_regression(phi[j:], weights=n[j:], increasing=False).x
+    fit = np.concatenate([left[:-1], [max(left[-1], right[0])], right[1:]])
+    return crossings(list(x), list(fit), level)

@@ -1,0 +1,301 @@
+"""Adaptive sampling: the design's rules on synthetic surfaces (no engine), and adaptive studies
+end to end with an instant fake runner in place of the engine (resume mid-round, worker count,
+budget, dry run, status, report)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import random
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from granbench.cli import main
+from granbench.errors import InputError
+from granbench.study import execute, sampling, spec
+from granbench.study.store import Store
+
+GRID = [{"delta_theta_deg": dt, "p_star": p} for dt in (2.0, 4.0, 6.0)
+        for p in (0.1, 0.3, 1.0, 3.0, 10.0)]
+
+
+def window(dt: float, p: float) -> float:
+    """A sliding window in log10 P* around P* ~ 0.6, narrowing with Delta-theta."""
+    half = 0.7 * (7.0 - dt) / 5.0
+    x = math.log10(p) - math.log10(0.6)
+    return 0.9 / (1 + math.exp(-(x + half) / 0.1)) / (1 + math.exp(-(half - x) / 0.1))
+
+
+def draw(point: sampling.PointKey, seed: int, rep: int = 0) -> float:
+    h = hashlib.sha256(repr((point, seed, rep)).encode()).digest()
+    return int.from_bytes(h[:8], "big") / 2 ** 64
+
+
+def world(rep: int):
+    def outcome(point: sampling.PointKey, seed: int) -> str:
+        d = dict(point)
+        return "slid" if draw(point, seed, rep) < window(d["delta_theta_deg"], d["p_star"]) \
+            else "stopped"
+    return outcome
+
+
+@pytest.mark.parametrize("refine", [False, True])
+def test_stopping_rule_holds_on_a_synthetic_surface(refine):
+    design = sampling.Design((0.4,), 0.8, 3, 16, 10 ** 6, refine)
+    for rep in range(20):
+        plan = sampling.replay(design, GRID, world(rep))
+        assert plan.finished and plan.reason in ("decided", "cap")
+        assert plan.runs == sum(t.runs for t in plan.tallies.values())
+        points = list(plan.tallies)
+        done = sampling.superseded(points, plan.tallies, design, len(GRID)) if refine else set()
+        for p, t in plan.tallies.items():
+            assert t.runs <= 16
+            lo, hi = sampling.interval(t.k, t.n, 0.8)
+            # a point left with an interval around 0.4 is at its cap, or a bisection has put
+            # closer points on either side of the level
+            if lo <= 0.4 <= hi:
+                assert t.runs == 16 or p in done, (p, t)
+        if not refine:  # far from the window: decided in the first pass of 3 packings
+            far = [t for p, t in plan.tallies.items()
+                   if window(dict(p)["delta_theta_deg"], dict(p)["p_star"]) < 1e-3]
+            assert far and all(t.runs == 3 and t.k == 0 for t in far)
+        if refine:  # new points lie between grid P* values, in a row that crosses 0.4
+            for p in plan.refined:
+                d = dict(p)
+                assert 0.1 < d["p_star"] < 10.0 and d["p_star"] not in (0.3, 1.0, 3.0)
+
+
+def test_undecided_points_get_more_packings_and_decided_ones_do_not():
+    design = sampling.Design((0.4,), 0.95, 6, 18, 10 ** 6)
+    # phi 0.4 at the middle point, 0 and 1 elsewhere: 0/6 and 6/6 exclude 0.4 at 95 %
+    phis = {0.1: 0.0, 1.0: 0.4, 10.0: 1.0}
+    grid = [{"p_star": p} for p in phis]
+    plan = sampling.replay(design, grid, lambda p, s: "slid" if draw(p, s) < phis[
+        dict(p)["p_star"]] else "stopped")
+    runs = {dict(p)["p_star"]: t.runs for p, t in plan.tallies.items()}
+    assert runs[0.1] == 6 and runs[10.0] == 6 and runs[1.0] > 6
+    assert plan.round == (runs[1.0] - 6) // 6
+
+
+def test_budget_is_never_exceeded_and_most_uncertain_points_go_first():
+    design = sampling.Design((0.4,), 0.95, 3, 16, 60, True)
+    for rep in range(10):
+        plan = sampling.replay(design, GRID, world(rep))
+        assert plan.runs <= 60 and plan.finished
+        assert plan.runs == 60 or plan.reason != "budget"
+    # a tight budget: the point nearest the level gets the extra packings
+    phis = {0.1: 0.05, 1.0: 0.4, 10.0: 0.6}
+    grid = [{"p_star": p} for p in phis]
+    plan = sampling.replay(sampling.Design((0.4,), 0.95, 4, 16, 14), grid, lambda p, s:
+                           "slid" if draw(p, s) < phis[dict(p)["p_star"]] else "stopped")
+    assert plan.reason == "budget" and plan.runs == 14
+
+
+def test_replay_is_the_same_whatever_is_known_of_the_current_round():
+    """Part of a round recorded (a kill) changes nothing of what is run next."""
+    design = sampling.Design((0.4,), 0.9, 3, 12, 10 ** 6, True)
+    full = sampling.replay(design, GRID, world(3))
+    known: dict = {}
+
+    def partial(p, s):
+        return known.get((p, s))
+
+    rng = random.Random(1)
+    while True:
+        plan = sampling.replay(design, GRID, partial)
+        if plan.finished:
+            break
+        todo = list(plan.todo)
+        rng.shuffle(todo)
+        for task in todo[: max(1, len(todo) // 3)]:  # a third of the round, any order
+            known[task] = world(3)(*task)
+    assert plan.runs == full.runs and plan.tallies == full.tallies
+    assert plan.refined == full.refined
+
+
+def test_crossings_use_every_point_with_its_own_packings():
+    up, down = sampling.crossings([0.0, 1.0, 2.0, 3.0], [0.0, 0.8, 0.8, 0.0], 0.4)
+    assert up == pytest.approx(0.5) and down == pytest.approx(2.5)
+    assert math.isnan(sampling.crossings([0, 1], [0.1, 0.2], 0.4)[0])
+    # a point with 2 packings (1 slid) that contradicts its 16-packing neighbour (6 slid) is
+    # pooled with it, weighted by packings: phi 7/18 on both, so the crossing moves past them
+    xs, ks, ns = [0.0, 0.5, 0.6, 1.0], [0, 1, 6, 16], [16, 2, 16, 16]
+    assert sampling.crossings(xs, [k / n for k, n in zip(ks, ns)], 0.4)[0] == \
+        pytest.approx(0.4)
+    up, _ = sampling.monotone_crossings(xs, ks, ns, 0.4)
+    assert up == pytest.approx(0.6 + (0.4 - 7 / 18) / (1 - 7 / 18) * 0.4)
+
+
+# --- studies with a fake runner -----------------------------------------------------------
+
+STUDY = """
+[study]
+name = "adapt"
+scene = "slider"
+engine = "reference"
+repeats = 8
+theta_a = 28.0
+sampling = "adaptive"
+confidence = 0.8
+first_repeats = 3
+max_runs = 100
+refine = true
+[grid]
+delta_theta_deg = [2.0, 4.0, 6.0]
+p_star = [0.1, 0.3, 1.0, 3.0, 10.0]
+"""
+
+
+class Crash(Exception):
+    pass
+
+
+def fake_runner(crash_after: int | None = None):
+    """An instant run: outcome drawn from `window` by a hash of the run id (so a run gives
+    the same result wherever and whenever it runs)."""
+    calls = []
+
+    def run(task, workroot, timeout_s, nprocs=1):
+        calls.append(task.id)
+        if crash_after is not None and len(calls) > crash_after:
+            raise Crash()
+        p = task.params
+        u = int(task.id, 16) / 16 ** 16
+        slid = u < window(p.delta_theta_deg, p.p_star)
+        return {"id": task.id, "kind": task.kind, "engine": task.engine, "point": task.point,
+                "params": {"seed": task.seed, **task.point}, "host": "here", "nprocs": nprocs,
+                "status": "ok", "message": "", "engine_version": task.version,
+                "summary": {"outcome": "slid" if slid else "stopped"}, "log_tail": "",
+                "wall_s": 0.0}
+    return run, calls
+
+
+def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def records(root: Path) -> dict[str, dict]:
+    return {r["id"]: {k: r[k] for k in ("point", "params", "summary", "status")}
+            for r in Store(root).records()}
+
+
+def test_resume_mid_round_and_worker_count_give_the_same_records(tmp_path, monkeypatch):
+    path = write(tmp_path, STUDY)
+    run, _ = fake_runner()
+    monkeypatch.setattr(execute, "run_task", run)
+    ref = tmp_path / "ref"
+    execute.run_study(spec.load(path, out=str(ref)), workers=1, quiet=True, log=lambda m: None)
+    expected = records(ref)
+    assert 15 * 3 < len(expected) <= 100  # more than the first pass, within the budget
+    # killed again and again part-way through rounds (each kill leaves a few of the round's
+    # runs recorded), until a kill has hit a later round with part of it done
+    out = tmp_path / "out"
+    hit = []
+    for _ in range(60):
+        run, calls = fake_runner(crash_after=8)
+        monkeypatch.setattr(execute, "run_task", run)
+        try:
+            execute.run_study(spec.load(path, out=str(out)), workers=1, quiet=True,
+                              log=lambda m: None)
+        except Crash:
+            pass
+        else:
+            pytest.fail("the study finished before a kill hit round 2")
+        p = json.loads((out / "sampling.json").read_text())["reference"]
+        done = sum(Store(out).has(i) for i in p["round_ids"])
+        hit.append((p["round"], 0 < done < p["round_runs"]))
+        if p["round"] >= 2 and hit[-1][1]:
+            break
+    assert any(r >= 1 and mid for r, mid in hit) and hit[-1][0] >= 2
+    run, calls = fake_runner()
+    monkeypatch.setattr(execute, "run_task", run)
+    execute.run_study(spec.load(path, out=str(out)), workers=2, quiet=True, log=lambda m: None)
+    assert records(out) == expected
+    assert not set(calls) & set(records(ref)) - set(calls)  # nothing already stored re-ran
+    assert len(calls) == len(set(calls))
+    # run again: finished, nothing runs
+    run, calls = fake_runner()
+    monkeypatch.setattr(execute, "run_task", run)
+    execute.run_study(spec.load(path, out=str(out)), workers=2, quiet=True, log=lambda m: None)
+    assert calls == []
+
+
+def test_status_dry_run_and_report_of_an_adaptive_study(tmp_path, monkeypatch, capsys):
+    path = write(tmp_path, STUDY)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--dry-run"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.startswith("adapt: slider on reference, adaptive: first pass 15 grid points "
+                            "x 3 packings = 45 runs;")
+    assert "budget 100 runs (full grid: 120)" in first
+    run, _ = fake_runner(50)
+    monkeypatch.setattr(execute, "run_task", run)
+    with pytest.raises(Crash):
+        execute.run_study(spec.load(path, out=str(out)), workers=1, quiet=True,
+                          log=lambda m: None)
+    assert main(["status", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    n = len(Store(out).records())
+    assert 45 < n < 50  # the first pass and part of round 1
+    assert lines[0].startswith(f"done {n}  failed 0  pending ")
+    pending = int(lines[0].split()[-1])
+    assert pending > 0
+    assert lines[1].startswith("  reference: adaptive, round 1: ")
+    assert f"{n} of 100 budget runs done, {100 - n} left" in lines[1]
+    run, _ = fake_runner()
+    monkeypatch.setattr(execute, "run_task", run)
+    execute.run_study(spec.load(path, out=str(out)), workers=1, quiet=True, log=lambda m: None)
+    assert main(["status", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    total = len(Store(out).records())
+    assert lines[0] == f"done {total}  failed 0  pending 0"
+    assert lines[1].startswith("  reference: adaptive, finished after round ")
+    assert f"{total} runs of a budget of 100" in lines[1]
+    # phi.csv has each point's own packings, refined points included
+    assert main(["report", str(out)]) == 0
+    phi = pd.read_csv(out / "report" / "phi.csv")
+    assert phi.n.sum() == total and phi.n.nunique() > 1
+    assert len(phi) > 15  # bisection added P* points
+    far = [window(dt, p) < 0.01 for dt, p in zip(phi.delta_theta_deg, phi.p_star)]
+    assert sum(far) >= 4 and set(phi.n[far]) == {3}  # far from the window: the first pass
+
+
+def test_too_small_budget_and_bad_keys_are_refused(tmp_path, capsys):
+    path = write(tmp_path, STUDY.replace("max_runs = 100", "max_runs = 40"))
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err == ("granbench: error: s.toml: study.max_runs: 40 is too small for the first "
+                   "pass (15 points x 3 packings = 45 runs); allowed: >= 45\n")
+    assert not (tmp_path / "out").exists()
+    for change, words in [
+        (('sampling = "adaptive"', 'sampling = "clever"'),
+         "s.toml: study.sampling: 'clever' is not allowed; one of grid, adaptive"),
+        (('sampling = "adaptive"', 'sampling = "grid"'),
+         's.toml: study.confidence: only with sampling = "adaptive"'),
+        (("confidence = 0.8", "confidence = 1.5"),
+         "s.toml: study.confidence: expected a confidence level in (0.5, 1), got 1.5"),
+        (("confidence = 0.8", "levels = []"), "s.toml: study.levels: expected a non-empty"),
+        (("confidence = 0.8", "levels = [0.4, 1.2]"),
+         "s.toml: study.levels: expected probabilities in (0, 1), got 1.2"),
+        (("first_repeats = 3", "first_repeats = 9"),
+         "s.toml: study.first_repeats: expected an integer in [1, 8] (at most study.repeats"),
+        (("refine = true", 'refine = "yes"'), "s.toml: study.refine: expected true or false"),
+        (("p_star = [0.1, 0.3, 1.0, 3.0, 10.0]", "p_star = [1.0]"),
+         "s.toml: study.refine: bisects in P*: needs grid.p_star with at least 2 values"),
+    ]:
+        with pytest.raises(InputError) as info:
+            spec.load(write(tmp_path, STUDY.replace(*change)))
+        assert str(info.value).startswith(words) and "\n" not in str(info.value), change
+
+
+def test_grid_studies_keep_their_study_json(tmp_path):
+    grid = STUDY.split("sampling")[0] + "[grid]" + STUDY.split("[grid]")[1]
+    doc = spec.load(write(tmp_path, grid)).as_json()
+    assert "sampling" not in doc and "design" not in doc
+    doc = spec.load(write(tmp_path, STUDY)).as_json()
+    assert doc["sampling"]["mode"] == "adaptive" and doc["sampling"]["levels"] == [0.4]
