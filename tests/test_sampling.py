@@ -123,7 +123,7 @@ def test_crossings_use_every_point_with_its_own_packings():
     # a point with 2 packings (1 slid) that contradicts its 16-packing neighbour (6 slid) is
     # pooled with it, weighted by packings: phi 7/18 on both, so the crossing moves past them
     xs, ks, ns = [0.0, 0.5, 0.6, 1.0], [0, 1, 6, 16], [16, 2, 16, 16]
-    assert sampling.crossings(xs, [k / n for k, n in zip(ks, ns)], 0.4)[0] == \
+    assert sampling.crossings(xs, [k / n for k, n in zip(ks, ns, strict=True)], 0.4)[0] == \
         pytest.approx(0.4)
     up, _ = sampling.monotone_crossings(xs, ks, ns, 0.4)
     assert up == pytest.approx(0.6 + (0.4 - 7 / 18) / (1 - 7 / 18) * 0.4)
@@ -261,7 +261,11 @@ def test_status_dry_run_and_report_of_an_adaptive_study(tmp_path, monkeypatch, c
     phi = pd.read_csv(out / "report" / "phi.csv")
     assert phi.n.sum() == total and phi.n.nunique() > 1
     assert len(phi) > 15  # bisection added P* points
-    far = [window(dt, p) < 0.01 for dt, p in zip(phi.delta_theta_deg, phi.p_star)]
+    iso = pd.read_csv(out / "report" / "iso.csv")
+    rise = iso[iso.delta_theta_deg == 2.0].p_star_rise.iloc[0]
+    assert 0.1 < rise < 0.3  # window(2, 0.1) = 0.28, window(2, 0.3) = 0.88
+    assert (out / "report" / "diagram.png").stat().st_size > 10_000
+    far = [window(dt, p) < 0.01 for dt, p in zip(phi.delta_theta_deg, phi.p_star, strict=True)]
     assert sum(far) >= 4 and set(phi.n[far]) == {3}  # far from the window: the first pass
 
 
@@ -299,3 +303,15 @@ def test_grid_studies_keep_their_study_json(tmp_path):
     assert "sampling" not in doc and "design" not in doc
     doc = spec.load(write(tmp_path, STUDY)).as_json()
     assert doc["sampling"]["mode"] == "adaptive" and doc["sampling"]["levels"] == [0.4]
+
+
+def test_contours_fill_only_the_p_star_a_row_lacks():
+    from granbench.study.figures import phi_on_union
+
+    phi = pd.DataFrame({"delta_theta_deg": [2.0, 2.0, 2.0, 4.0, 4.0, 4.0, 4.0],
+                        "p_star": [0.1, 1.0, 10.0, 0.1, 0.3162, 1.0, 10.0],
+                        "phi": [0.0, 1.0, 0.0, 0.0, math.nan, 0.5, 0.2]})
+    grid = phi_on_union(phi)
+    assert grid.loc[0.3162, 2.0] == pytest.approx(0.5, abs=1e-3)  # halfway in log10 P*
+    assert math.isnan(grid.loc[0.3162, 4.0])  # a point of its own without phi stays empty
+    assert grid.loc[10.0, 4.0] == 0.2

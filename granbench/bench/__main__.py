@@ -1,4 +1,5 @@
 """python3 -m granbench.bench stability|overhead|accuracy [--quick] [--engine E ...] [--out DIR]
+                             sampling [--quick] [--reps N] [--out DIR]
                              accuracy --scene tilt|point-load|drag|slider|all [--knob K] [--seeds N]
                              report [--results DIR] [--out DIR]
 
@@ -13,6 +14,8 @@ travel swept over their numerics (time step, tilt / loading / drag rate, Young's
 restitution, bed or layer size; --knob: only those) against a converged reference over seeds;
 writes scene_accuracy.csv / .json / .png. Default engine: LIGGGHTS (else the reference DEM);
 the full configuration takes about an hour of one core.
+sampling: adaptive against full-factorial sampling on synthetic sliding-probability surfaces
+(no engine, seconds): iso-line error, runs, missed sliding; writes sampling.json / .csv.
 report: one HTML page (index.html) over every result file in --results (default
 bench/results), with a CSV per table and its PNGs, in --out (default <results>/report).
 --quick is the smallest configuration (seconds per engine; --scene: under a minute).
@@ -42,7 +45,8 @@ DEFAULT_OUT = Path(granbench.__file__).resolve().parent.parent / "bench" / "resu
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python3 -m granbench.bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("command", choices=("stability", "overhead", "accuracy", "report"))
+    ap.add_argument("command", choices=("stability", "overhead", "accuracy", "report",
+                                        "sampling"))
     ap.add_argument("--quick", action="store_true", help="smallest configuration")
     ap.add_argument("--engine", action="append", choices=ENGINES,
                     help="engine to run (repeatable; default: every installed one)")
@@ -64,6 +68,8 @@ def parser() -> argparse.ArgumentParser:
                     help="accuracy --scene: sweep only this knob (repeatable)")
     ap.add_argument("--seeds", type=int, default=None,
                     help="accuracy --scene: packings per point (default 6, quick 2)")
+    ap.add_argument("--reps", type=int, default=None,
+                    help="sampling: random surfaces per family (default 400, quick 40)")
     return ap
 
 
@@ -144,6 +150,13 @@ def main(argv: list[str] | None = None) -> int:
                 log(str(path))
             return 0
         args.out = args.out or DEFAULT_OUT
+        if args.command == "sampling":
+            from granbench.bench import sampling
+
+            reps = args.reps or (40 if args.quick else 400)
+            if reps < 1:
+                raise InputError("--reps", f"{reps}; allowed: >= 1")
+            return sampling.main(reps, args.out, log)
         if args.scene is not None:
             if args.command != "accuracy":
                 raise InputError("--scene", "only with the accuracy command")

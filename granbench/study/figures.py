@@ -50,6 +50,24 @@ def ant_axis(ax: plt.Axes, p_ref: float = ANT_P_STAR_REF, m_ref_mg: float = ANT_
                    fontsize=8)
 
 
+def phi_on_union(phi: pd.DataFrame) -> pd.DataFrame:
+    """phi on every P* any Delta-theta has (rows: P*, columns: Delta-theta) for the contours:
+    a Delta-theta without that P* (adaptive bisection adds P* values row by row) is linearly
+    interpolated in log10 P* between its own points, NaN outside them. On a full grid this is
+    the points' phi itself."""
+    grid = phi.groupby(["p_star", "delta_theta_deg"]).phi.mean().unstack()
+    x = np.log10(grid.index.to_numpy(float))
+    for dt in grid.columns:
+        own = np.isin(grid.index.to_numpy(float), phi.p_star[phi.delta_theta_deg == dt])
+        col = grid[dt].to_numpy(float)
+        have = own & np.isfinite(col)
+        if have.sum() >= 2:  # fill only the P* this Delta-theta lacks, inside its range
+            fill = ~own & (x >= x[have].min()) & (x <= x[have].max())
+            col = np.where(fill, np.interp(x, x[have], col[have]), col)
+        grid[dt] = col
+    return grid
+
+
 def diagram(phi: pd.DataFrame, keys: list[str], title: str, path: Path,
             theta_a: float | None = None, l_over_d: float | None = None,
             mu_slider: float | None = None, p_s: pd.DataFrame | None = None,
@@ -62,10 +80,18 @@ def diagram(phi: pd.DataFrame, keys: list[str], title: str, path: Path,
     if set(keys) >= {"delta_theta_deg", "p_star"}:
         # iso-probability curves interpolated in (Delta-theta, log10 P*): the axis is drawn in
         # log10 P* with ticks labelled in P*
-        grid = phi.groupby(["p_star", "delta_theta_deg"]).phi.mean().unstack()
+        grid = phi_on_union(phi)
+        n_note = ""
         xs, ys = grid.columns.to_numpy(float), np.log10(grid.index.to_numpy(float))
         sc = ax.scatter(phi.delta_theta_deg, np.log10(phi.p_star), c=phi.phi, cmap="viridis",
                         vmin=0, vmax=1, s=90, edgecolors="k", zorder=3)
+        if "n" in phi and phi.n.nunique() > 1:  # adaptive sampling: each point's packings
+            for dt, p, n in zip(phi.delta_theta_deg, phi.p_star, phi.n, strict=True):
+                ax.annotate(str(int(n)), (dt, math.log10(p)), xytext=(6, 3), fontsize=6,
+                            textcoords="offset points", zorder=5)
+            n_note = "; numbers: packings per point"
+        elif "n" in phi and len(phi):
+            n_note = f"; {int(phi.n.iloc[0])} packings per point"
         if len(xs) > 1 and len(ys) > 1:
             z = np.ma.masked_invalid(grid.to_numpy(float))
             cs = ax.contour(xs, ys, z, levels=[0.2, 0.4, 0.6, 0.8], colors="k", linewidths=1.0)
@@ -92,7 +118,8 @@ def diagram(phi: pd.DataFrame, keys: list[str], title: str, path: Path,
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2,
                       frameon=False)
-        ax.set_yticks(ys)  # the grid's own P* values, labelled in P*
+        if len(ys) <= 12:  # the grid's own P* values, labelled in P*
+            ax.set_yticks(ys)
         ax.yaxis.set_major_formatter(LOG_TICKS)
         # explicit limits: contour's sticky edges would cut the outer markers in half
         for lim, v in ((ax.set_xlim, np.array(x_lims)), (ax.set_ylim, ys)):
@@ -102,8 +129,8 @@ def diagram(phi: pd.DataFrame, keys: list[str], title: str, path: Path,
         ax.set_ylabel(P_LABEL + " (log scale)")
         if ant:
             ant_axis(ax)
-        fig.colorbar(sc, ax=ax, label=r"sliding probability $\varphi$", pad=0.18 if ant
-                     else 0.05)
+        fig.colorbar(sc, ax=ax, label=r"sliding probability $\varphi$" + n_note,
+                     pad=0.18 if ant else 0.05)
     else:
         key = keys[0]
         ax.errorbar(phi[key], phi.phi, yerr=[phi.phi - phi.phi_lo, phi.phi_hi - phi.phi],

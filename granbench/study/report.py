@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from granbench.errors import InputError
@@ -26,6 +27,7 @@ from granbench.study.analysis import (
     sliding_probability,
     threshold_curve,
 )
+from granbench.study.sampling import monotone_crossings
 from granbench.study.store import Store
 
 # kept importable under its old name
@@ -82,6 +84,9 @@ def slider_section(spec: dict[str, Any], runs: pd.DataFrame, keys: list[str],
     ps = _by_engine(runs, p_star_s) if two_d else pd.DataFrame()
     if two_d:
         ps.to_csv(out / "p_star_s.csv", index=False)
+        levels = (spec.get("sampling") or {}).get("levels", [0.4])
+        iso = _by_engine(phi, lambda g: iso_lines(g, levels))
+        iso.to_csv(out / "iso.csv", index=False)
     defaults = SliderParams()
     sigma = float(spec.get("fixed", {}).get("sigma_star", defaults.sigma_star))
     # The Amontons-Coulomb line needs the slider's macroscopic friction on glued grains: the
@@ -110,8 +115,28 @@ def slider_section(spec: dict[str, Any], runs: pd.DataFrame, keys: list[str],
                     "resampled with replacement). at_edge: the maximum is on the grid's "
                     "first or last P*, so P*<sub>s</sub> may lie beyond it. The paper finds "
                     "P*<sub>s</sub> ~ 0.6.</p>" + _table(ps))
-    return (text + "".join(body) + "<h2>Sliding probability (Wilson 95 % intervals)</h2>"
-            + _table(phi))
+    if two_d and len(iso):
+        body.append("<h2>Iso-probability lines</h2><p>P* where phi rises through and falls "
+                    "back below each level at each Delta-theta: phi is fitted rising up to its "
+                    "largest value and falling after it (isotonic regression weighted by each "
+                    "point's packings), then interpolated linearly in log10 P*; empty: no "
+                    "crossing on that side.</p>" + _table(iso))
+    return (text + "".join(body) + "<h2>Sliding probability (Wilson 95 % intervals; n: "
+            "packings of each point)</h2>" + _table(phi))
+
+
+def iso_lines(phi: pd.DataFrame, levels: list[float]) -> pd.DataFrame:
+    """Per Delta-theta and level: the P* where phi rises through it and where it falls back,
+    from every point with its own packings (sampling.monotone_crossings)."""
+    rows = []
+    for dt, g in phi[phi.n > 0].groupby("delta_theta_deg", sort=True):
+        x = np.log10(g.p_star.to_numpy(float))
+        for level in levels:
+            up, down = monotone_crossings(list(x), list(g.slid), list(g.n), level)
+            rows.append({"delta_theta_deg": float(dt), "level": level,
+                         "p_star_rise": 10 ** up, "p_star_fall": 10 ** down,
+                         "points": len(g), "packings": int(g.n.sum())})
+    return pd.DataFrame(rows)
 
 
 def point_load_section(runs: pd.DataFrame, out: Path, title: str) -> str:
@@ -154,7 +179,9 @@ def write_report(root: Path, ant_axis: bool = True) -> Path:
     out.mkdir(exist_ok=True)
     tilts = store.table("tilt")
     engines = sorted(set(runs.engine) | (set(tilts.engine) if len(tilts) else set()))
-    title = f"{spec['name']}: {kind} on {', '.join(engines)}, {spec['repeats']} packings"
+    packings = (f"adaptive, {spec['sampling']['first_repeats']} to {spec['repeats']} "
+                "packings per point" if spec.get("sampling") else f"{spec['repeats']} packings")
+    title = f"{spec['name']}: {kind} on {', '.join(engines)}, {packings}"
     theta_a = theta_a_of(spec, tilts)
     if kind == "slider":
         body = slider_section(spec, runs, keys, theta_a, out, title, ant_axis)
