@@ -1,0 +1,40 @@
+"""The sampling benchmark's synthetic surfaces: a known iso-line, shared outcomes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from granbench.bench import sampling as bs
+from granbench.study import sampling
+
+
+@pytest.mark.parametrize("family", ["window", "island"])
+def test_true_crossings_are_where_phi_is_the_level(family):
+    rng = np.random.default_rng(3)
+    found = 0
+    for _ in range(20):
+        s = bs.random_surface(family, rng)
+        for dt in bs.DT:
+            up, down = s.crossings(dt, 0.4)
+            if math.isnan(up):
+                assert max(s.phi(dt, x) for x in np.linspace(-2, 2, 401)) < 0.4 + 1e-3
+                continue
+            found += 1
+            assert up < down
+            assert s.phi(dt, up) == pytest.approx(0.4, abs=1e-6)
+            assert s.phi(dt, down) == pytest.approx(0.4, abs=1e-6)
+            assert s.phi(dt, (up + down) / 2) > 0.4
+    assert found > 5
+
+
+def test_the_window_narrows_with_delta_theta_and_designs_share_outcomes():
+    s = bs.Surface("window", -0.2, 0.5, 6.0, 0.08, 0.9)
+    widths = [np.subtract(*s.crossings(dt, 0.4)[::-1]) for dt in (2.0, 3.0, 4.0, 5.0)]
+    assert all(a > b for a, b in zip(widths, widths[1:], strict=False))
+    assert math.isnan(s.crossings(7.0, 0.4)[0])
+    w = bs.World(s, rep=0, family_id=0)
+    p = sampling.key_of({"delta_theta_deg": 2.0, "p_star": 0.6})
+    first = [w.outcome(p, k) for k in range(16)]
+    assert first == [bs.World(s, 0, 0).outcome(p, k) for k in range(16)]
+    assert 10 <= first.count("slid") <= 16  # phi there is about 0.9
