@@ -143,6 +143,8 @@ confidence = 0.8
 first_repeats = 3
 max_runs = 100
 refine = true
+[fixed]
+depth_d = 7.0
 [grid]
 delta_theta_deg = [2.0, 4.0, 6.0]
 p_star = [0.1, 0.3, 1.0, 3.0, 10.0]
@@ -298,7 +300,7 @@ def test_too_small_budget_and_bad_keys_are_refused(tmp_path, capsys):
 
 
 def test_grid_studies_keep_their_study_json(tmp_path):
-    grid = STUDY.split("sampling")[0] + "[grid]" + STUDY.split("[grid]")[1]
+    grid = STUDY.split("sampling")[0] + "[fixed]" + STUDY.split("[fixed]")[1]
     doc = spec.load(write(tmp_path, grid)).as_json()
     assert "sampling" not in doc and "design" not in doc
     doc = spec.load(write(tmp_path, STUDY)).as_json()

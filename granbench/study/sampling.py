@@ -217,7 +217,8 @@ def replay(design: Design, grid: list[dict[str, Any]], outcome: OutcomeFn) -> Pl
     tallies = {p: Tally() for p in points}
     gap = min_log_gap(points) if design.refine and all(
         P_KEY in dict(p) for p in points) else math.inf
-    tasks: list[Task] = [(p, s) for p in points for s in range(design.first_repeats)]
+    # packing by packing: a first pass cut short covers the whole grid with fewer packings
+    tasks: list[Task] = [(p, s) for s in range(design.first_repeats) for p in points]
     refined: list[PointKey] = []
     used, r = 0, 0
     while True:
