@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade
 
-.PHONY: setup engines install test unit verify lint bench bench-all demo paper compare clean
+.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report compare clean
 
 setup: engines install
 
@@ -35,7 +35,16 @@ test: lint unit verify
 # The paper's figure 3(a) (hours on 2 cores) and one small grid on all three engines.
 paper:
 	$(PYTHON) -m granbench run studies/paper-fig3a.toml
-	$(PYTHON) -m granbench report results/paper-fig3a
+	$(PYTHON) -m granbench pack data/paper-fig3a
+	$(MAKE) paper-report
+
+# The committed study's figure, tables and findings, rebuilt from data/ without an engine.
+paper-report:
+	$(PYTHON) -m granbench report data/paper-fig3a
+	mkdir -p docs/paper-fig3a
+	cp data/paper-fig3a/report/diagram.png data/paper-fig3a/report/phi.csv docs/paper-fig3a/
+	$(PYTHON) -m granbench findings data/paper-fig3a --json docs/paper-fig3a/findings.json \
+	  > docs/paper-fig3a/findings.txt
 
 compare:
 	$(PYTHON) -m granbench run studies/compare.toml
@@ -67,7 +76,7 @@ bench-all: bench
 	$(PYTHON) -m granbench bench report
 
 lint:
-	$(PYTHON) -m ruff check granbench tests
+	$(PYTHON) -m ruff check granbench tests bench
 
 clean:
 	rm -rf build dist *.egg-info .pytest_cache results/verify.json

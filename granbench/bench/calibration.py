@@ -20,6 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 import granbench
@@ -110,3 +111,74 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+GLUED_COLUMNS = ["engine", "seed", "theta_deg", "slider_friction", "outcome", "distance_d",
+                 "cpu_s"]
+
+
+def glued_friction(angles: list[float], seeds: list[int], out: Path, slider_friction: float,
+                   engine_name: str = "liggghts") -> None:
+    """The slider's macroscopic friction on the calibrated fig-3(a) bed with every grain frozen
+    (the paper's glued-bead test): at each angle, gravity turned to it at once, slid or stopped.
+    The angle where it starts to slide is atan(mu_glued). Appends to `out`."""
+    from granbench.scenes.slider import SliderParams
+
+    engine = get_engine(engine_name)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for seed in seeds:
+        for theta in angles:
+            p = SliderParams(length_d=30.0, width_d=12.0, depth_d=8.0, pour="lubricated",
+                             pour_friction=0.2, rolling_friction=0.05, glued=True,
+                             theta_a_deg=theta, delta_theta_deg=0.0, theta_start_deg=theta,
+                             incline_rest_s=0.0, slider_friction=slider_friction,
+                             max_time_s=1.0, seed=seed)
+            c0 = _cpu()
+            with tempfile.TemporaryDirectory(prefix="gb-glued-") as tmp:
+                res = run_scene("slider", engine, p, Path(tmp), timeout_s=3600.0)
+            row = {"engine": engine_name, "seed": seed, "theta_deg": theta,
+                   "slider_friction": slider_friction,
+                   "outcome": res.summary.get("outcome", res.run.status.value),
+                   "distance_d": res.summary.get("distance_d", float("nan")),
+                   "cpu_s": _cpu() - c0}
+            pd.DataFrame([row], columns=GLUED_COLUMNS).to_csv(
+                out, mode="a", header=not out.exists(), index=False)
+            print(" ".join(f"{k}={v}" for k, v in row.items()), flush=True)
+
+
+def summary(beds: pd.DataFrame, glued: pd.DataFrame | None = None) -> list[str]:
+    """Markdown lines: per bed size, pour and tilt rolling friction the packings, packing
+    fraction and theta_a (mean +- sd over packings), CPU per packing; then the glued-bed
+    friction: the angle at which half the plates slide (logistic fit of slid on theta,
+    statsmodels, 95 % interval) and its tangent."""
+    ok = beds[beds.status == "ok"].copy()
+    ok["rolling_friction"] = ok.get("rolling_friction", pd.Series(0.1, index=ok.index))
+    ok["rolling_friction"] = ok.rolling_friction.fillna(0.1)
+    out = ["| bed (L x W x H, d) | pour | rolling friction (tilt) | packings | packing fraction "
+           "| theta_a, deg | CPU per packing, s |", "|---|---|---|---|---|---|---|"]
+    keys = ["length_d", "width_d", "depth_d", "pour", "pour_friction", "rolling_friction"]
+    for k, g in ok.groupby(keys, sort=True):
+        out.append(f"| {k[0]:g} x {k[1]:g} x {k[2]:g} | {k[3]} at {k[4]:g} | {k[5]:g} | "
+                   f"{len(g)} | {g.packing_fraction.mean():.3f} +- "
+                   f"{g.packing_fraction.std(ddof=1):.3f} | {g.theta_a_deg.mean():.2f} +- "
+                   f"{g.theta_a_deg.std(ddof=1):.2f} | {g.cpu_s.mean():.0f} |")
+    if glued is not None and len(glued):
+        import statsmodels.api as sm
+
+        y = (glued.outcome == "slid").astype(float).to_numpy()
+        x = sm.add_constant(glued.theta_deg.astype(float).to_numpy())
+        fit = sm.Logit(y, x).fit(disp=0)
+        a, b = fit.params
+        theta50 = -a / b
+        # delta method for -a/b
+        cov = fit.cov_params()
+        grad = [-1.0 / b, a / b**2]
+        se = float(np.sqrt(np.asarray(grad) @ cov @ np.asarray(grad)))
+        lo, hi = theta50 - 1.96 * se, theta50 + 1.96 * se
+        out.append("")
+        out.append(f"Glued bed ({len(glued)} runs on {glued.seed.nunique()} packings, "
+                   f"{glued.theta_deg.min():g}-{glued.theta_deg.max():g} deg): half the "
+                   f"plates slide at {theta50:.2f} deg [{lo:.2f}, {hi:.2f}], mu_glued = "
+                   f"{np.tan(np.radians(theta50)):.3f} [{np.tan(np.radians(lo)):.3f}, "
+                   f"{np.tan(np.radians(hi)):.3f}] (the paper: 22 deg, 0.40).")
+    return out

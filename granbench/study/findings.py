@@ -73,6 +73,20 @@ def track(runs: pd.DataFrame, diameter_m: float) -> dict[str, Any]:
             "per_p_star": per.to_dict("records")}
 
 
+def travel(runs: pd.DataFrame, l_star: float) -> dict[str, Any]:
+    """How far stopped plates travelled before stopping: the 95th percentile (the travel
+    beyond which fewer than 5 % of the plates that stop are still to stop) against l*; a
+    plate that slid l* is decided only if that percentile lies well below l*."""
+    dec = decided(runs)
+    stopped = dec[dec.outcome == "stopped"]
+    dist = stopped.distance_d.astype(float) if "distance_d" in stopped else pd.Series([])
+    moving = dist[dist > 0.1]  # plates that moved at all (more than 0.1 d)
+    q95 = float(np.percentile(moving, 95)) if len(moving) else math.nan
+    return {"stopped": int(len(stopped)), "moved_then_stopped": int(len(moving)),
+            "q95_d": q95, "max_d": float(moving.max()) if len(moving) else math.nan,
+            "l_star_d": l_star, "l_star_ok": bool(q95 < l_star) if len(moving) else None}
+
+
 def _arrest_log_p(xs: np.ndarray, phi: np.ndarray, level: float) -> tuple[float, str]:
     """log10 P* where phi falls back through `level` above its maximum: (x, kind) with kind
     'crossing', 'above_grid' (never falls: a lower bound at the grid's top) or 'none'."""
@@ -133,7 +147,8 @@ def amontons(phi: pd.DataFrame, theta_a: float, mu: float) -> dict[str, Any]:
 
 
 def findings(runs: pd.DataFrame, theta_a: float, sigma_star: float, mu: float | None,
-             diameter_m: float, level: float = PAPER["level"]) -> dict[str, Any]:
+             diameter_m: float, l_star: float = 10.0, level: float = PAPER["level"]
+             ) -> dict[str, Any]:
     """Every claim of the stability diagram (module docstring); `runs` is the store's slider
     table, theta_a the mean measured avalanche angle [deg]."""
     keys = ["delta_theta_deg", "p_star"]
@@ -149,7 +164,7 @@ def findings(runs: pd.DataFrame, theta_a: float, sigma_star: float, mu: float | 
     counts = {c: int(phi[c].sum()) for c in ("n", "undecided", "bed_failed", "failed")}
     return {"theta_a_deg": theta_a, "sigma_star": sigma_star, "level": level,
             "counts": counts, "window": window(phi), "p_star_s": ps_rows,
-            "track": track(runs, diameter_m),
+            "track": track(runs, diameter_m), "travel": travel(runs, l_star),
             "rim": rim_arrest(runs, theta_a, math.sqrt(sigma_star), level),
             "amontons": amontons(phi, theta_a, mu) if mu is not None else None}
 
@@ -185,7 +200,8 @@ def from_study(root: Path) -> dict[str, Any]:
     contact = float(fixed.get("slider_friction", defaults.slider_friction))
     out = findings(runs, theta_a, float(fixed.get("sigma_star", defaults.sigma_star)),
                    GLUED_BED_FRICTION if contact == defaults.slider_friction else None,
-                   float(fixed.get("diameter_m", defaults.diameter_m)))
+                   float(fixed.get("diameter_m", defaults.diameter_m)),
+                   float(fixed.get("l_star", defaults.l_star)))
     if len(tilts):
         ok = tilts[tilts.status == "ok"].theta_a_deg.astype(float)
         out["theta_a_spread_deg"] = float(ok.std(ddof=1)) if len(ok) > 1 else math.nan
@@ -217,6 +233,10 @@ def lines(f: dict[str, Any]) -> list[str]:
     t = f["track"]
     out.append(f"track depth / (P* d): {_f(t['ratio'])} [{_f(t['lo'])}, {_f(t['hi'])}] over "
                f"{t['n']} runs (paper 0.4; bounds 0.12-1.7)")
+    v = f["travel"]
+    out.append(f"travel of plates that stopped: 95 % within {_f(v['q95_d'])} d (max "
+               f"{_f(v['max_d'])} d, {v['moved_then_stopped']} plates) against l* "
+               f"{v['l_star_d']:g} d")
     out.append("rim arrest P* (measured | rim model published, derived with tan theta):")
     for r in f["rim"]:
         out.append(f"  dtheta {r['delta_theta_deg']:g}: {_f(r['arrest_p_star'])} "

@@ -1,0 +1,53 @@
+"""The committed studies (data/<study>/: study.json + records.jsonl.gz) rebuild without an engine
+into exactly the findings and tables the README quotes (docs/<study>/): a default or code change
+that moves a number fails here until `make paper-report` regenerates them."""
+
+import json
+import math
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from granbench.study.analysis import sliding_probability
+from granbench.study.findings import from_study
+from granbench.study.store import Store
+
+ROOT = Path(__file__).resolve().parent.parent
+STUDIES = ["paper-fig3a"]
+
+
+def _close(a, b, path="") -> None:
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            _close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _close(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) or isinstance(b, float):
+        if a is None or b is None:
+            assert a is b, path
+        elif math.isnan(float(a)):
+            assert math.isnan(float(b)), path
+        else:
+            assert float(a) == pytest.approx(float(b), rel=1e-9, abs=1e-12), path
+    else:
+        assert a == b, path
+
+
+@pytest.mark.parametrize("study", STUDIES)
+def test_committed_study_rebuilds_its_findings_and_phi_table(study):
+    data, docs = ROOT / "data" / study, ROOT / "docs" / study
+    assert (data / "records.jsonl.gz").exists(), "the study's records are committed packed"
+    assert not (data / "records").is_dir() or not list((data / "records").glob("*.json")), \
+        "loose records: run `granbench pack` before committing"
+    f = json.loads(json.dumps(from_study(data), default=float))
+    _close(f, json.loads((docs / "findings.json").read_text()))
+    runs = Store(data).table("slider")
+    phi = sliding_probability(runs, ["delta_theta_deg", "p_star"])
+    committed = pd.read_csv(docs / "phi.csv")
+    pd.testing.assert_frame_equal(phi.reset_index(drop=True),
+                                  committed[phi.columns].reset_index(drop=True),
+                                  check_dtype=False)
