@@ -138,3 +138,24 @@ def test_slider_bad_input(over, words):
     with pytest.raises(InputError) as info:
         with_overrides(SliderParams(), over)
     assert str(info.value).startswith(words)
+
+
+def test_far_surface_is_off_the_plates_path_and_short_beds_are_refused():
+    import numpy as np
+    import pandas as pd
+
+    from granbench.scenes.slider import SliderParams, mark_far_surface
+
+    p = SliderParams(length_d=30.0, width_d=12.0, depth_d=8.0, sigma_star=30.0, l_star=10.0,
+                     diameter_m=1.0)
+    x = np.arange(0.25, 30.0, 0.5)
+    bed = pd.DataFrame({"x": x, "y": 6.0, "z": 8.0, "frozen": False})
+    far = mark_far_surface(p, bed, 8.0).surface.to_numpy()
+    back, front = 7.5 - np.sqrt(30.0) / 2 - 2.0, 7.5 + np.sqrt(30.0) / 2 + 12.0
+    assert far.any() and not far[(x > back) & (x < front)].any()
+    assert far[(x < back) | (x > front)].all()
+    deep = bed.assign(z=2.0)  # below the surface layer: never watched
+    assert not mark_far_surface(p, deep, 8.0).surface.any()
+    with pytest.raises(InputError, match="length_d"):
+        validate(SliderParams(length_d=20.0, width_d=12.0, depth_d=8.0, sigma_star=30.0,
+                              l_star=10.0))

@@ -24,10 +24,10 @@ mean speed below `stop_speed_d_s` d/s, which the contact jitter of a resting pla
 reset) or has slid `l_star` d down the slope.
 
 Outcomes: `slid` (moved l* d), `stopped` (the stop criterion held), `undecided` (max_time_s ran
-out while it still moved) or `bed_failed`: the surface grains away from the plate's path moved
-more than `bed_fail_d` d down-slope on average since the end of the rest (the tilt scene's
-avalanche criterion), during the incline, the relaxation or the slide. Only slid and stopped
-runs are decided: phi counts those.
+out while it still moved) or `bed_failed`: the surface grains off the plate's path
+(mark_far_surface) moved more than `bed_fail_d` d down-slope on average since the end of the
+rest (the tilt scene's avalanche criterion), during the incline, the relaxation or the
+slide. Only slid and stopped runs are decided: phi counts those.
 
 The plate never meets its own track on a periodic bed: l* is at most L - a - 2 d, so a plate
 is decided before its front comes round to where its back started.
@@ -102,8 +102,9 @@ class SliderParams(BedParams, PlateSize):
     # LIGGGHTS packings, so an incline at that rate does not bring a bed down early
     incline_rate_deg_s: float = param(20.0, "rate at which gravity turns from theta_start to "
                                       "theta", unit="deg/s", lo=0.1, hi=1000.0)
-    shallow_ok: bool = param(False, "allow a mobile bed shallower than the plate's track "
-                             "needs (deliberate small tests)")
+    shallow_ok: bool = param(False, "allow a bed shallower than the plate's track needs or "
+                             "too short to watch its surface off the plate's path "
+                             "(deliberate small tests)")
     bed_fail_d: float = param(0.5, "bed_failed when the surface away from the plate's path "
                               "moved this far down-slope on average (in d)", lo=1e-3, hi=100.0)
 
@@ -144,6 +145,12 @@ class SliderParams(BedParams, PlateSize):
                              f"below the surface, this bed has {self.mobile_d:.3g}; allowed: "
                              f"depth_d >= {need + self.depth_d - self.mobile_d:.3g} (or "
                              "shallow_ok = true)")
+        strip = self.length_d - math.sqrt(self.sigma_star) - self.l_star - 4.0
+        if not self.shallow_ok and strip < FAR_STRIP_D:
+            raise InputError("length_d", f"{self.length_d:g} d leaves {max(strip, 0.0):.3g} d "
+                             "of surface off the plate's path to watch for bed failure; "
+                             f"allowed: length_d >= {self.length_d - strip + FAR_STRIP_D:.3g} "
+                             "(sqrt(Sigma*) + l* + 8; or shallow_ok = true)")
         lap = self.length_d - math.sqrt(self.sigma_star) - 2.0
         if self.l_star > lap:
             raise InputError("l_star", f"{self.l_star:g} d would bring the plate round onto its "
@@ -160,6 +167,8 @@ class SliderParams(BedParams, PlateSize):
 # mobile bed must reach TRACK_MARGIN_D d below it.
 TRACK_RATIO = 0.4
 TRACK_MARGIN_D = 2.0
+# the strip of surface off the plate's path (beyond 2 d margins) whose motion is bed failure
+FAR_STRIP_D = 4.0
 # the paper's glued-bead friction, which the default slider_friction reproduces (docstring)
 GLUED_BED_FRICTION = 0.40
 SOLE_RADIUS_D = 0.5  # sole spheres of diameter d: a pitch of d/4 leaves bumps of 0.016 d
@@ -231,16 +240,20 @@ def slider_context(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> dict
 
 def mark_far_surface(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> pd.DataFrame:
     """Flag `surface` the grains whose bed failure the slider cannot cause: mobile grains within
-    one diameter of the surface, outside the plate's path (its footprint from its start to l*
-    further down-slope, widened by 2 d, periodic in x) or more than 1 d beside its footprint."""
+    one diameter of the surface outside the plate's path (its footprint from its start to l*
+    further down-slope, widened by 2 d at both ends, periodic in x). Only on beds too short to
+    leave such a strip (small tests, shallow_ok) the strips more than 2 d beside the footprint
+    stand in: a heavy plate drags the grains next to it (on 12 x 8 d beds the surface within
+    1.5 d of a P* >= 2 plate moved 0.5 d while the plate's far surface stayed below 0.2 d)."""
     d = p.diameter_m
     x0, y0 = 0.25 * p.lx, 0.5 * p.ly
     lo, hi = x0 - p.side_m / 2 - 2 * d, x0 + p.side_m / 2 + (p.l_star + 2) * d
     rel = np.mod(bed.x.to_numpy() - lo, p.lx)  # periodic: position past the path's back end
-    off_path = rel > hi - lo
-    beside = np.abs(bed.y.to_numpy() - y0) > p.side_m / 2 + d
     top = (bed.z.to_numpy() > surface_z - d) & ~bed.frozen.to_numpy(bool)
-    return bed.assign(surface=top & (off_path | beside))
+    far = top & (rel > hi - lo)
+    if not far.any():
+        far = top & (np.abs(bed.y.to_numpy() - y0) > p.side_m / 2 + 2 * d)
+    return bed.assign(surface=far)
 
 
 def slider_outcome(series: pd.DataFrame, p: SliderParams, surface_z: float
