@@ -102,15 +102,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--engine", default="liggghts")
     ap.add_argument("--diameter-m", type=float, default=2.2e-3)
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--summary", action="store_true",
+                    help="print the markdown summary of bench/results/calibration*.csv and "
+                    "glued.csv instead of running")
     a = ap.parse_args(argv)
+    if a.summary:
+        res = DEFAULT_OUT.parent
+        beds = pd.concat([pd.read_csv(f) for f in sorted(res.glob("calibration*.csv"))])
+        glued = res / "glued.csv"
+        print("\n".join(summary(beds, pd.read_csv(glued) if glued.exists() else None)))
+        return 0
     calibrate([parse_size(s) for s in a.sizes.split(",")], a.packings, a.pour,
               a.pour_friction, a.engine, a.out, a.diameter_m, a.friction, a.rolling_friction,
               a.first_seed)
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main())
 
 
 GLUED_COLUMNS = ["engine", "seed", "theta_deg", "slider_friction", "outcome", "distance_d",
@@ -167,7 +173,11 @@ def summary(beds: pd.DataFrame, glued: pd.DataFrame | None = None) -> list[str]:
 
         y = (glued.outcome == "slid").astype(float).to_numpy()
         x = sm.add_constant(glued.theta_deg.astype(float).to_numpy())
-        fit = sm.Logit(y, x).fit(disp=0)
+        import warnings
+
+        with warnings.catch_warnings():  # 0/1 at the ends of the range: separation is expected
+            warnings.simplefilter("ignore")
+            fit = sm.Logit(y, x).fit(disp=0)
         a, b = fit.params
         theta50 = -a / b
         # delta method for -a/b
@@ -182,3 +192,7 @@ def summary(beds: pd.DataFrame, glued: pd.DataFrame | None = None) -> list[str]:
                    f"{np.tan(np.radians(theta50)):.3f} [{np.tan(np.radians(lo)):.3f}, "
                    f"{np.tan(np.radians(hi)):.3f}] (the paper: 22 deg, 0.40).")
     return out
+
+
+if __name__ == "__main__":
+    sys.exit(main())
