@@ -18,7 +18,7 @@ from granbench import __version__, catalog
 from granbench.engines import ENGINES, get_engine
 from granbench.errors import GranbenchError, InputError
 from granbench.params import parse_set_options
-from granbench.verify import suite
+from granbench.verify import checks, suite
 
 
 class _Parser(argparse.ArgumentParser):
@@ -165,10 +165,6 @@ def cmd_params(args) -> int:
     return 0
 
 
-def _fmt(x) -> str:
-    return "-" if x is None else f"{x:.6g}"
-
-
 def cmd_verify(args) -> int:
     for n in args.case or []:
         if n not in suite.item_names():
@@ -179,18 +175,15 @@ def cmd_verify(args) -> int:
     if not engines:
         raise InputError("--engine", "no engine is installed; run `granbench doctor`")
     workdir = args.workdir or Path(tempfile.mkdtemp(prefix="granbench-verify-"))
-    header = f"{'case':32s} {'quantity':18s} {'engine':9s} {'expected':>12s} " \
-             f"{'value':>12s} {'rel.err':>9s}  pass"
-    print(header)
+    print(checks.header())
 
-    def show(row: suite.Row) -> None:
-        print(f"{row.case:32s} {row.quantity:18s} {row.engine:9s} {_fmt(row.expected):>12s} "
-              f"{_fmt(row.value):>12s} {_fmt(row.rel_error):>9s}  "
-              f"{'yes' if row.passed else 'NO'}" + (f"  ({row.note})" if row.note else ""),
-              flush=True)
+    def show(row: checks.Row) -> None:
+        print(checks.line(row), flush=True)
 
     rows = suite.run_suite(engines, workdir, args.case, on_row=show)
     failed = [r for r in rows if not r.passed]
+    if len(engines) < 2 and any(suite.item(n).agree for n in {r.case for r in rows}):
+        print("agree rows (engines against each other, no analytic answer) need two engines")
     print(f"{len(rows) - len(failed)}/{len(rows)} checks passed; runs in {workdir}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

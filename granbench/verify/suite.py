@@ -7,7 +7,12 @@ Tolerances (relative unless stated):
   rebound and spin, because the tangential spring needs part of the contact to reach the
   Coulomb cap; below the sliding limit the spin must respect the Coulomb bound within 1 %;
 - incline accelerations: 2 % (fitted on the velocity after the contact has settled);
-  'stays' cases: final speed below 1 % of the free-sliding speed g sin(theta) t.
+  'stays' cases: final speed below 1 % of the free-sliding speed g sin(theta) t (a bound);
+- oblique impacts below the sliding limit: two bounds, and the engines' spin and tangential
+  rebound agree with each other within 1 % (rows of their own, check `agree`).
+
+Each row says which kind of check it is (granbench.verify.checks): equal, upper_bound,
+lower_bound, drift or agree.
 """
 
 from __future__ import annotations
@@ -33,31 +38,15 @@ from granbench.verify.cases import (
     impact_expected,
     incline_context,
 )
-
-
-@dataclass
-class Row:
-    case: str
-    quantity: str
-    engine: str
-    value: float | None
-    expected: float | None
-    rel_error: float | None
-    passed: bool
-    tolerance: float
-    kind: str = "rel"  # rel: |v-e|/|e| <= tol; abs: |v-e| <= tol; max: v <= e (1 + tol)
-    note: str = ""
-
-    def as_json(self) -> dict:
-        return asdict(self)
-
-
-@dataclass(frozen=True)
-class Check:
-    quantity: str
-    expected: Callable[[dict[str, float]], float]  # may use the measured values
-    tolerance: float
-    kind: str = "rel"
+from granbench.verify.checks import (
+    AGREE,
+    DRIFT,
+    UPPER,
+    Check,
+    Row,
+    agreement,
+    judge,
+)
 
 
 @dataclass(frozen=True)
@@ -66,6 +55,7 @@ class Item:
     case: str
     params: Any
     checks: tuple[Check, ...]
+    agree: tuple[str, ...] = ()  # quantities with no analytic answer: engines must agree
 
 
 def _const(x: float) -> Callable[[dict[str, float]], float]:
@@ -76,6 +66,8 @@ GLASS = dict(radius_m=0.01, young_pa=4.8e10, poisson=0.2, density_kg_m3=2800.0)
 ALUMINIUM = dict(radius_m=0.1, young_pa=7.0e10, poisson=0.3, density_kg_m3=2699.0)
 ALUMINA = dict(radius_m=0.0025, young_pa=3.8e11, poisson=0.23, density_kg_m3=4000.0)
 OBLIQUE_MU, OBLIQUE_E, OBLIQUE_VN = 0.092, 0.98, 3.9
+HOLD_RATIO = 0.01  # a body that holds ends slower than 1 % of the free-sliding speed
+AGREE_TOL = 0.01  # engines on a law with no analytic answer: within 1 % of each other
 
 
 def _elastic(p: ImpactParams) -> tuple[Check, ...]:
@@ -113,11 +105,16 @@ def _items() -> list[Item]:
                 Check("vt_out", lambda m, t=tan: t - OBLIQUE_MU * (1 + m["restitution"]), 0.02),
                 Check("omega_r", lambda m: 2.5 * OBLIQUE_MU * (1 + m["restitution"]), 0.02),
             )
+            agree: tuple[str, ...] = ()
         else:
+            # no slip for part of the contact: only bounds are analytic (the spin cannot exceed
+            # the gross-sliding value, the tangential speed cannot grow); the Mindlin no-slip
+            # law is the same everywhere, so the values themselves must agree across engines
             checks = (Check("omega_r", lambda m: 2.5 * OBLIQUE_MU * (1 + m["restitution"]),
-                            0.01, kind="max"),
-                      Check("vt_out", _const(tan), 0.0, kind="max"))
-        items.append(Item(f"co4-tan{tan:.1f}", "impact", p, checks))
+                            0.01, UPPER),
+                      Check("vt_out", _const(tan), 0.0, UPPER))
+            agree = ("omega_r", "vt_out")
+        items.append(Item(f"co4-tan{tan:.1f}", "impact", p, checks, agree))
 
     def sin_cos(theta: float) -> tuple[float, float]:
         r = math.radians(theta)
@@ -132,18 +129,18 @@ def _items() -> list[Item]:
     rr = dict(friction=0.5, rolling_friction=0.2)
     items.append(Item("incline-rolling-friction-holds", "incline",
                       InclineParams(theta_deg=8.0, **rr),
-                      (Check("final_speed_ratio", _const(0.0), 0.01, kind="abs"),)))
+                      (Check("final_speed_ratio", _const(HOLD_RATIO), 0.0, UPPER),)))
     s, c = sin_cos(20.0)
     items.append(Item("incline-rolling-friction-rolls", "incline",
                       InclineParams(theta_deg=20.0, **rr),
                       (Check("acceleration", _const(5 / 7 * GRAVITY * (s - 0.2 * c)), 0.02),)))
     items.append(Item("incline-pair-holds", "incline", InclineParams(body="pair", theta_deg=12.0),
-                      (Check("final_speed_ratio", _const(0.0), 0.01, kind="abs"),)))
+                      (Check("final_speed_ratio", _const(HOLD_RATIO), 0.0, UPPER),)))
     s, c = sin_cos(25.0)
     items.append(Item("incline-pair-slides", "incline", InclineParams(body="pair", theta_deg=25.0),
                       (Check("acceleration", _const(GRAVITY * (s - 0.3 * c)), 0.02),)))
     items.append(Item("gas-energy", "gas", physics.GasParams(),
-                      (Check("energy_drift", _const(0.0), 1e-4, kind="abs"),)))
+                      (Check("energy_drift", _const(0.0), 1e-4, DRIFT),)))
     col = physics.ColumnParams()
     items.append(Item("column-static-overlaps", "column", col, tuple(
         Check(f"overlap_{i}", _const(float(x)), 0.01)
@@ -156,6 +153,10 @@ ITEMS = _items()
 
 def item_names() -> list[str]:
     return [i.name for i in ITEMS]
+
+
+def item(name: str) -> Item:
+    return next(i for i in ITEMS if i.name == name)
 
 
 def measure_item(item: Item, tables: dict) -> dict[str, float]:
@@ -172,15 +173,6 @@ def measure_item(item: Item, tables: dict) -> dict[str, float]:
     free = GRAVITY * math.sin(math.radians(item.params.theta_deg)) * m["duration"]
     m["final_speed_ratio"] = abs(m["final_speed"]) / free if free > 0 else abs(m["final_speed"])
     return m
-
-
-def judge(check: Check, value: float, expected: float) -> tuple[float | None, bool]:
-    if check.kind == "abs":
-        return None, abs(value - expected) <= check.tolerance
-    rel = abs(value - expected) / abs(expected) if expected else None
-    if check.kind == "max":
-        return rel, value <= expected * (1 + check.tolerance) + 1e-12
-    return rel, rel is not None and rel <= check.tolerance
 
 
 def context_for(item: Item) -> tuple[dict, dict]:
@@ -213,31 +205,68 @@ def _measure_run(engine: Engine, item: Item, rundir: Path, timeout_s: float
         return {}, f"measurement failed: {exc}"
 
 
-def run_item(engine: Engine, item: Item, workdir: Path, timeout_s: float = 300.0) -> list[Row]:
-    measured, note = _measure_run(engine, item, workdir / engine.name / item.name, timeout_s)
+def check_rows(item: Item, engine: str, measured: dict[str, float], note: str) -> list[Row]:
+    """One row per analytic check of an item on one engine (failed when nothing was
+    measured)."""
     rows: list[Row] = []
     for check in item.checks:
         if measured:
             expected = check.expected(measured)
             value = measured[check.quantity]
-            rel, ok = judge(check, value, expected)
+            rel, limit, ok = judge(check, value, expected)
         else:
-            expected, value, rel, ok = None, None, None, False
-        rows.append(Row(item.name, check.quantity, engine.name, value, expected, rel, ok,
-                        check.tolerance, check.kind, note))
+            expected, value, rel, limit, ok = None, None, None, None, False
+        rows.append(Row(item.name, check.quantity, engine, check.check, value, expected, limit,
+                        rel, ok, check.tolerance, check.tolerance_kind, note=note))
+    return rows
+
+
+def agree_rows(item: Item, measured: dict[str, dict[str, float]], notes: dict[str, str]
+               ) -> list[Row]:
+    """Per engine pair and agree quantity of an item: the two values within AGREE_TOL.
+    `measured` maps engine -> its quantities ({} when its run failed, with `notes[engine]`)."""
+    rows: list[Row] = []
+    engines = sorted(measured)
+    for i, a in enumerate(engines):
+        for b in engines[i + 1:]:
+            for q in item.agree:
+                va, vb = measured[a].get(q), measured[b].get(q)
+                if va is None or vb is None:
+                    why = "; ".join(f"{e}: {notes[e] or 'no value'}" for e in (a, b)
+                                    if measured[e].get(q) is None)
+                    rows.append(Row(item.name, q, a, AGREE, va, vb, None, None, False,
+                                    AGREE_TOL, against=b, note=why))
+                    continue
+                rel, ok = agreement(va, vb, AGREE_TOL)
+                rows.append(Row(item.name, q, a, AGREE, va, vb, None, rel, ok, AGREE_TOL,
+                                against=b))
     return rows
 
 
 def run_suite(engines: Iterable[Engine], workdir: Path, names: Iterable[str] | None = None,
               on_row: Callable[[Row], None] | None = None) -> list[Row]:
+    """Every selected item on every engine, then the agree rows of every engine pair (none
+    with a single engine)."""
     wanted = set(names) if names else None
+    items = [i for i in ITEMS if not wanted or i.name in wanted]
     rows: list[Row] = []
+    runs: dict[str, dict[str, dict[str, float]]] = {i.name: {} for i in items}
+    notes: dict[str, dict[str, str]] = {i.name: {} for i in items}
+
+    def emit(row: Row) -> None:
+        rows.append(row)
+        if on_row:
+            on_row(row)
+
     for engine in engines:
-        for item in ITEMS:
-            if wanted and item.name not in wanted:
-                continue
-            for row in run_item(engine, item, workdir):
-                rows.append(row)
-                if on_row:
-                    on_row(row)
+        for item in items:
+            measured, note = _measure_run(engine, item, workdir / engine.name / item.name,
+                                          300.0)
+            runs[item.name][engine.name], notes[item.name][engine.name] = measured, note
+            for row in check_rows(item, engine.name, measured, note):
+                emit(row)
+    for item in items:
+        if item.agree:
+            for row in agree_rows(item, runs[item.name], notes[item.name]):
+                emit(row)
     return rows
