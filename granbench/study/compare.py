@@ -10,8 +10,16 @@ errors over packings). Per point and pair of engines an agreement flag:
 - means (point-load, drag): agree when |difference| <= 1.96 sqrt(se_a^2 + se_b^2) (a z test at
   5 %); not testable (agree empty) with fewer than two packings on either side.
 
-Also theta_a per engine (mean, spread over packings) and wall time per engine and kind
-(median per run, total).
+Slider studies are also tested over the whole grid at once (granbench.study.agreement): one
+logistic regression of the decided outcomes on Delta-theta and log10 P* with an engine term, its
+likelihood-ratio p-value, each engine's effect as a shift in degrees of Delta-theta with an
+interval, and the smallest shift this study could have detected (80 % power at alpha 0.05,
+simulated from the fitted model: granbench.study.power).
+
+Also theta_a per engine (mean with a t interval, spread over packings), the paired difference
+per packing between engines, and wall time per engine and kind (median per run, total).
+Sliding probabilities count decided runs only (slid or stopped); undecided and bed_failed runs
+are counted beside them.
 """
 
 from __future__ import annotations
@@ -21,13 +29,13 @@ import html
 import itertools
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
 
 from granbench.errors import InputError
-from granbench.study import figures
+from granbench.study import agreement, figures, power
 from granbench.study.analysis import wilson
 from granbench.study.store import Store
 
@@ -46,9 +54,12 @@ class Comparison:
     value: str  # the compared column of `points`
     points: pd.DataFrame  # keys, engine, n, value, value_lo, value_hi, failed, agree
     agreement: pd.DataFrame  # keys, engine_a, engine_b, value_a, value_b, p_value, agree
-    theta_a: pd.DataFrame  # engine, packings, mean, std, min, max (deg)
+    theta_a: pd.DataFrame  # engine, packings, mean, mean_lo, mean_hi, std, min, max (deg)
     timing: pd.DataFrame  # engine, kind, runs, ok, failed, median_wall_s, total_wall_s
     versions: dict[str, str]
+    grid_test: pd.DataFrame = field(default_factory=pd.DataFrame)  # per engine vs baseline
+    theta_pairs: pd.DataFrame = field(default_factory=pd.DataFrame)  # per engine pair
+    outcomes: pd.DataFrame = field(default_factory=pd.DataFrame)  # decided/undecided/... counts
 
 
 def fisher_exact(k1: int, n1: int, k2: int, n2: int) -> float:
@@ -83,15 +94,43 @@ def point_keys(store: Store, kind: str) -> list[str]:
 
 
 def _proportions(runs: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """phi over decided runs per point and engine; undecided and bed_failed beside it."""
     rows = []
+    outcome = runs.get("outcome", pd.Series("", index=runs.index)).fillna("")
+    runs = runs.assign(outcome=outcome)
     for point, g in runs.groupby(keys + ["engine"], sort=True):
         ok = g[g.status == "ok"]
-        n, k = len(ok), int((ok.get("outcome") == "slid").sum()) if len(ok) else 0
+        decided = ok[ok.outcome.isin(agreement.DECIDED)]
+        n, k = len(decided), int((decided.outcome == "slid").sum())
         lo, hi = wilson(k, n)
         rows.append({**dict(zip(keys + ["engine"], point, strict=True)), "n": n, "slid": k,
                      "phi": k / n if n else math.nan, "phi_lo": lo, "phi_hi": hi,
-                     "failed": len(g) - n})
+                     "undecided": int((ok.outcome == "undecided").sum()),
+                     "bed_failed": int((ok.outcome == "bed_failed").sum()),
+                     "failed": len(g) - len(ok)})
     return pd.DataFrame(rows)
+
+
+def grid_test(runs: pd.DataFrame, n_sim: int = 200, seed: int = 0
+              ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The whole-grid regression of a slider study: one row per engine against the baseline
+    (LR test of all engine terms, shift in degrees with intervals, the smallest shift this
+    design detects with 80 % power at alpha 0.05); and the outcome counts per engine."""
+    decided, counts = agreement.decided_runs(runs)
+    fit = agreement.fit_grid(decided, baseline="reference")
+    if fit is None:
+        return pd.DataFrame(), counts
+    truth = power.fit_truth(decided)
+    detect = math.nan
+    if truth is not None:
+        detect = power.detectable_shift(truth, decided, n_sim=n_sim, seed=seed,
+                                        resolution=0.1)
+    out = fit.shifts.assign(lr_stat=fit.lr_stat, lr_df=fit.lr_df, lr_p=fit.lr_p,
+                            agree=bool(fit.lr_p >= ALPHA), n_decided=fit.n,
+                            b_delta_theta=fit.params.get("delta_theta", math.nan),
+                            separated=fit.separated, detectable_shift_deg=detect,
+                            power_sims=n_sim if truth is not None else 0)
+    return out, counts
 
 
 def _means(runs: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame:
@@ -136,8 +175,9 @@ def _pairs(points: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def compare_tables(store: Store, kind: str | None = None) -> Comparison:
-    """Per point and engine, per point and engine pair, theta_a and wall time per engine."""
+def compare_tables(store: Store, kind: str | None = None, n_sim: int = 200) -> Comparison:
+    """Per point and engine, per point and engine pair, the whole-grid test (slider), theta_a
+    and wall time per engine. `n_sim`: simulated studies per power evaluation."""
     kind = kind or main_kind(store)
     keys = point_keys(store, kind)
     runs = store.table(kind)
@@ -150,20 +190,15 @@ def compare_tables(store: Store, kind: str | None = None) -> Comparison:
         # the threshold P* of a point-load run is a summary value, not the grid's
         points = _means(runs, [k for k in keys if k != value], value)
         keys = [k for k in keys if k != value]
-    agreement = _pairs(points, keys, value)
-    flags = (agreement.groupby(keys).agree.agg(lambda a: None if a.isna().all()
-                                               else bool(a.dropna().all()))
-             if len(agreement) else pd.Series(dtype=object, name="agree"))
+    pairs = _pairs(points, keys, value)
+    flags = (pairs.groupby(keys).agree.agg(lambda a: None if a.isna().all()
+                                           else bool(a.dropna().all()))
+             if len(pairs) else pd.Series(dtype=object, name="agree"))
     points = points.merge(flags.rename("agree").reset_index(), on=keys, how="left") \
         if len(flags) else points.assign(agree=None)
     tilts = store.table("tilt")
-    theta_rows = []
-    for engine, g in (tilts.groupby("engine", sort=True) if len(tilts) else []):
-        t = g[g.status == "ok"].theta_a_deg.astype(float)
-        theta_rows.append({"engine": engine, "packings": len(t), "mean_deg": t.mean(),
-                           "std_deg": t.std(ddof=1) if len(t) > 1 else math.nan,
-                           "min_deg": t.min(), "max_deg": t.max(),
-                           "failed": int((g.status != "ok").sum())})
+    grid, outcomes = grid_test(runs, n_sim) if value == "phi" else (pd.DataFrame(),
+                                                                   pd.DataFrame())
     every = pd.concat([runs.assign(kind=kind), tilts.assign(kind="tilt")]
                       if len(tilts) else [runs.assign(kind=kind)], ignore_index=True)
     timing = []
@@ -181,12 +216,37 @@ def compare_tables(store: Store, kind: str | None = None) -> Comparison:
                        "total_wall_s": float(g.wall_s.sum())})
     versions = {e: ", ".join(sorted({str(v) for v in g.engine_version if v}))
                 for e, g in every.groupby("engine")}
-    return Comparison(kind, keys, value, points, agreement, pd.DataFrame(theta_rows),
-                      pd.DataFrame(timing), versions)
+    return Comparison(kind, keys, value, points, pairs, agreement.theta_a_table(tilts),
+                      pd.DataFrame(timing), versions, grid, agreement.theta_a_pairs(tilts),
+                      outcomes)
 
 
 def _table(df: pd.DataFrame) -> str:
     return df.to_html(index=False, float_format=lambda v: f"{v:.4g}", na_rep="")
+
+
+def grid_sentence(g: pd.DataFrame) -> str:
+    """The whole-grid test in one sentence (plain text)."""
+    r = g.iloc[0]
+    verdict = "agree" if r.lr_p >= ALPHA else "disagree"
+    shifts = "; ".join(f"{e.engine} - {e.baseline}: {e.shift_deg:+.2f} deg "
+                       f"[{e.shift_lo:+.2f}, {e.shift_hi:+.2f}]" for e in g.itertuples())
+    detect = r.detectable_shift_deg
+    can = (f"this design detects a shift of {detect:.2f} deg with 80 % power"
+           if detect == detect and detect < math.inf else
+           "the smallest detectable shift could not be simulated (no usable fit)")
+    return (f"Whole grid, {int(r.n_decided)} decided runs: likelihood-ratio test of the engine "
+            f"terms chi2 = {r.lr_stat:.2f} (df {int(r.lr_df)}), p = {r.lr_p:.3g}: the engines "
+            f"{verdict} at alpha {ALPHA}. Engine effect as a Delta-theta shift (95 %, delta "
+            f"method): {shifts}. At alpha {ALPHA} {can}.")
+
+
+def _grid_html(c: Comparison) -> str:
+    if not len(c.grid_test):
+        return ""
+    return (f"<h3>Whole-grid test</h3><p>{html.escape(grid_sentence(c.grid_test))}</p>"
+            + _table(c.grid_test) + "<p>Outcomes per engine (only decided runs enter):</p>"
+            + _table(c.outcomes))
 
 
 def section(c: Comparison, png: Path) -> str:
@@ -201,8 +261,12 @@ def section(c: Comparison, png: Path) -> str:
             "errors (z test at 5 %)")
     theta = _table(c.theta_a) if len(c.theta_a) else "<p>theta_a fixed by the study " \
         "file (no tilt runs)</p>"
+    if len(c.theta_pairs):
+        theta += "<p>Paired by packing (a - b): paired t test and Wilcoxon signed-rank.</p>" \
+            + _table(c.theta_pairs)
     return f"""<h2>Engine comparison: {html.escape(label)}</h2>
-<p>Engines: {engines}. Agreement per point and engine pair: {rule}. {agree} of {testable}
+<p>Engines: {engines}.</p>{_grid_html(c)}
+<p>Agreement per point and engine pair: {rule}. {agree} of {testable}
 testable comparisons agree.</p>
 <img alt="engine comparison" src="data:image/png;base64,{img}">
 <h3>Per grid point and engine</h3>{_table(c.points)}
@@ -213,14 +277,17 @@ testable comparisons agree.</p>
 
 def write_compare(root: Path, c: Comparison | None = None) -> Path:
     """root/compare/: index.html (self-contained), compare.png, points.csv, agreement.csv,
-    theta_a.csv, timing.csv. Returns the page's path."""
+    theta_a.csv, timing.csv; slider studies also grid_test.csv and outcomes.csv; with tilts of
+    several engines theta_a_pairs.csv. Returns the page's path."""
     root = Path(root)
     c = c or compare_tables(Store(root))
     out = root / "compare"
     out.mkdir(exist_ok=True)
     for name, df in (("points", c.points), ("agreement", c.agreement),
-                     ("theta_a", c.theta_a), ("timing", c.timing)):
-        df.to_csv(out / f"{name}.csv", index=False)
+                     ("theta_a", c.theta_a), ("timing", c.timing), ("grid_test", c.grid_test),
+                     ("outcomes", c.outcomes), ("theta_a_pairs", c.theta_pairs)):
+        if len(df) or name in ("points", "agreement", "theta_a", "timing"):
+            df.to_csv(out / f"{name}.csv", index=False)
     engines = ", ".join(c.versions)
     png = figures.compare_figure(c.points, c.keys, c.value,
                                  f"{root.name}: {c.kind} on {engines}", out / "compare.png")
