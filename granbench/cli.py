@@ -83,6 +83,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "intervals, agreement flags, wall time (DIR/compare/index.html)")
     cp.add_argument("dir", type=Path)
 
+    pc = sub.add_parser("plan-compare", help="packings a slider comparison needs to detect a "
+                        "Delta-theta shift, simulated from a pilot study's outcomes")
+    pc.add_argument("pilot", type=Path, help="a slider study directory (any engines)")
+    pc.add_argument("--study", type=Path, help="the planned study file (its grid and engines; "
+                    "default: the pilot's)")
+    pc.add_argument("--shift", type=float, default=1.0, help="shift to detect [deg]")
+    pc.add_argument("--power", type=float, default=0.8, help="power wanted (0.5 to 0.99)")
+    pc.add_argument("--alpha", type=float, default=0.05, help="test level (0.001 to 0.2)")
+    pc.add_argument("--sims", type=int, default=200, help="simulated studies per evaluation")
+
     bn = sub.add_parser("bench", help="benchmarks: stability | overhead | accuracy | report "
                         "(see granbench bench -h)", add_help=False)
     bn.add_argument("args", nargs=argparse.REMAINDER)
@@ -284,9 +294,56 @@ def cmd_export(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from granbench.study.compare import write_compare
+    from granbench.study.compare import compare_tables, grid_sentence, write_compare
+    from granbench.study.store import Store
 
-    print(write_compare(_study_dir(args.dir)))
+    c = compare_tables(Store(_study_dir(args.dir)))
+    if len(c.grid_test):
+        print(grid_sentence(c.grid_test))
+    print(write_compare(args.dir, c))
+    return 0
+
+
+def _in_range(name: str, value: float, lo: float, hi: float) -> None:
+    if not lo <= value <= hi:
+        raise InputError(name, f"expected a number in [{lo:g}, {hi:g}], got {value:g}")
+
+
+def cmd_plan_compare(args) -> int:
+    from granbench.study import agreement, power, spec
+    from granbench.study.store import Store
+
+    _in_range("--shift", args.shift, 0.05, 30.0)
+    _in_range("--power", args.power, 0.5, 0.99)
+    _in_range("--alpha", args.alpha, 0.001, 0.2)
+    _in_range("--sims", args.sims, 20, 10000)
+    meta = json.loads((_study_dir(args.pilot) / "study.json").read_text())
+    if meta["scene"] != "slider":
+        raise InputError("PILOT", f"{args.pilot} is a {meta['scene']} study; plans are for "
+                         "slider studies")
+    grid, engines = meta["grid"], study_engines(meta)
+    if args.study:
+        planned = spec.load(args.study)
+        grid, engines = planned.grid, list(planned.engines)
+    if len(engines) < 2:
+        raise InputError("--study", "a comparison needs two engines or more; give a study "
+                         "file with engines = [...]")
+    if not {"delta_theta_deg", "p_star"} <= set(grid):
+        raise InputError("--study", "the grid needs delta_theta_deg and p_star")
+    decided, _ = agreement.decided_runs(Store(args.pilot).table("slider"))
+    truth = power.fit_truth(decided) if len(decided) else None
+    if truth is None:
+        raise InputError("PILOT", f"{args.pilot}: its decided runs give no outcome model "
+                         "(one outcome only, one Delta-theta, or perfect separation)")
+    size = power.size_study(truth, [float(v) for v in grid["delta_theta_deg"]],
+                            [float(v) for v in grid["p_star"]], engines, args.shift,
+                            args.power, args.alpha, args.sims)
+    print(f"model from {len(decided)} decided pilot runs: logit P(slid) = {truth.const:.3f} "
+          f"{truth.b_dt:+.3f} dtheta {truth.b_p:+.3f} log10P* {truth.b_pp:+.3f} log10P*^2")
+    print(f"grid {len(grid['delta_theta_deg'])} x {len(grid['p_star'])} on "
+          f"{', '.join(engines)}: {size.packings} packings per engine detect "
+          f"{args.shift:g} deg with power {size.power:.2f} at alpha {args.alpha:g} "
+          f"({size.runs_per_engine} slider runs per engine)")
     return 0
 
 
@@ -299,6 +356,7 @@ def cmd_bench(args) -> int:
 COMMANDS = {"doctor": cmd_doctor, "render": cmd_render, "params": cmd_params,
             "verify": cmd_verify, "run-scene": cmd_run_scene, "run": cmd_run,
             "status": cmd_status, "report": cmd_report, "compare": cmd_compare,
+            "plan-compare": cmd_plan_compare,
             "export": cmd_export, "bench": cmd_bench}
 
 

@@ -59,10 +59,18 @@ def fit_truth(decided: pd.DataFrame) -> Truth | None:
 
 def grid_design(delta_theta: list[float], p_star: list[float], engines: list[str],
                 packings: int) -> pd.DataFrame:
-    """Every grid point on every packing and engine, as a study runs it."""
-    idx = pd.MultiIndex.from_product([engines, range(packings), delta_theta, p_star],
-                                     names=["engine", "seed", "delta_theta_deg", "p_star"])
+    """Every grid point on every packing and engine, as a study runs it (packing by packing:
+    the first k packings of a larger design are its first rows)."""
+    idx = pd.MultiIndex.from_product([range(packings), engines, delta_theta, p_star],
+                                     names=["seed", "engine", "delta_theta_deg", "p_star"])
     return idx.to_frame(index=False)
+
+
+def _packing_draws(n_sim: int, per_packing: int, packings: int, seed: int) -> np.ndarray:
+    """Uniforms for a packing-major design, packing j's from its own stream: a study with one
+    packing more keeps the draws of the others (common random numbers across sizes)."""
+    return np.hstack([np.random.default_rng([seed, j]).random((n_sim, per_packing))
+                      for j in range(packings)])
 
 
 def _draws(n_sim: int, n: int, seed: int) -> np.ndarray:
@@ -122,12 +130,15 @@ def size_study(truth: Truth, delta_theta: list[float], p_star: list[float],
                alpha: float = ALPHA, n_sim: int = 200, seed: int = 0,
                max_packings: int = 2000) -> Sizing:
     """The fewest packings per engine with which the grid detects `shift` degrees with
-    `power` (bisection over packings; `packings = max_packings + 1` if even that is short)."""
+    `power` (bisection over packings; `packings = max_packings + 1` if even that is short).
+    Each size reuses the smaller sizes' draws, so the simulated power rises with the packings
+    without noise between sizes."""
     points = len(delta_theta) * len(p_star)
 
     def rate(k: int) -> float:
+        u = _packing_draws(n_sim, points * len(engines), k, seed)
         return rejection_rate(truth, grid_design(delta_theta, p_star, engines, k), shift,
-                              alpha=alpha, n_sim=n_sim, seed=seed)
+                              alpha=alpha, uniforms=u)
 
     lo, hi = 1, 2
     while (r_hi := rate(hi)) < power:
