@@ -330,7 +330,9 @@ def cmd_plan_compare(args) -> int:
                          "file with engines = [...]")
     if not {"delta_theta_deg", "p_star"} <= set(grid):
         raise InputError("--study", "the grid needs delta_theta_deg and p_star")
-    decided, _ = agreement.decided_runs(Store(args.pilot).table("slider"))
+    pilot = Store(args.pilot)
+    decided, _ = agreement.decided_runs(pilot.table("slider"))
+    decided = agreement.with_theta_a(decided, pilot.table("tilt"))
     truth = power.fit_truth(decided) if len(decided) else None
     if truth is None:
         raise InputError("PILOT", f"{args.pilot}: its decided runs give no outcome model "
@@ -339,7 +341,9 @@ def cmd_plan_compare(args) -> int:
                             [float(v) for v in grid["p_star"]], engines, args.shift,
                             args.power, args.alpha, args.sims)
     print(f"model from {len(decided)} decided pilot runs: logit P(slid) = {truth.const:.3f} "
-          f"{truth.b_dt:+.3f} dtheta {truth.b_p:+.3f} log10P* {truth.b_pp:+.3f} log10P*^2")
+          f"{truth.b_dt:+.3f} dtheta {truth.b_p:+.3f} log10P* {truth.b_pp:+.3f} log10P*^2"
+          + (f" {truth.b_a:+.3f} (theta_a - {truth.ta_centre:.2f}); theta_a sd "
+             f"{truth.ta_sd:.2f} deg over packings" if truth.b_a else ""))
     print(f"grid {len(grid['delta_theta_deg'])} x {len(grid['p_star'])} on "
           f"{', '.join(engines)}: {size.packings} packings per engine detect "
           f"{args.shift:g} deg with power {size.power:.2f} at alpha {args.alpha:g} "

@@ -224,3 +224,33 @@ def test_plan_compare_bad_input_is_one_line(tmp_path, capsys, args, field):
     assert main(["plan-compare", str(pilot.root), *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"granbench: error: {field}:")
+
+
+BED_TRUTH = power.Truth(const=2.1, b_dt=-1.28, b_p=2.7, b_pp=6.3, b_a=1.26, ta_centre=30.0,
+                        ta_sd=4.0)  # fitted on a LIGGGHTS pilot: the outcome follows theta
+
+
+def test_packing_theta_a_term_keeps_the_null_rate_where_beds_differ():
+    """Beds whose theta_a scatters by 4 deg: counting their runs as independent without the
+    theta_a term rejects one law far too often; with the term the rate is alpha."""
+    n, with_term, without = 200, 0, 0
+    for seed in range(n):
+        design = power.grid_design(DT, PS, ["liggghts", "yade"], 10, BED_TRUTH, seed)
+        p = expit(BED_TRUTH.logit(design))
+        data = design.assign(y=(np.random.default_rng(seed).random(len(design)) < p) * 1.0)
+        fit = agreement.fit_grid(data)
+        assert fit.terms.theta_a and fit.params["theta_a"] == pytest.approx(1.26, abs=1.0)
+        with_term += fit.lr_p < 0.05
+        without += agreement.fit_grid(data.drop(columns="theta_a_deg")).lr_p < 0.05
+    assert stats.binomtest(with_term, n, 0.05).pvalue > 0.01, with_term
+    assert without > 3 * 0.05 * n, without
+
+
+def test_theta_a_joins_each_run_to_its_own_packing():
+    decided = pd.DataFrame({"engine": ["a", "a", "b"], "seed": [0, 1, 0], "y": [1.0, 0, 1]})
+    tilts = pd.DataFrame({"engine": ["a", "a", "b", "b"], "seed": [0, 1, 0, 1],
+                          "status": ["ok"] * 4, "theta_a_deg": [30.0, 25.0, 28.0, 31.0]})
+    joined = agreement.with_theta_a(decided, tilts)
+    assert joined.theta_a_deg.tolist() == [30.0, 25.0, 28.0]
+    failed = tilts.assign(status=["ok", "timeout", "ok", "ok"])
+    assert "theta_a_deg" not in agreement.with_theta_a(decided, failed)  # not for some only

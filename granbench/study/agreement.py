@@ -4,9 +4,19 @@ One logistic regression (statsmodels GLM, binomial family, logit link) of the ou
 decided run (slid = 1, stopped = 0) on Delta-theta, log10 P* (and its square when the grid has
 three P* or more: phi(P*) has a maximum at P*_s) and one indicator per engine but the baseline:
 
-    logit P(slid) = b0 + b_dt Delta-theta + b_p log10 P* [+ b_pp (log10 P*)^2] + c_e
+    logit P(slid) = b0 + b_dt Delta-theta + b_p log10 P* [+ b_pp (log10 P*)^2]
+                    [+ b_a (theta_a - mean theta_a)] + c_e
 
-- agreement of all engines: likelihood-ratio test of the engine terms (chi2, df = engines - 1);
+The packing's own avalanche angle theta_a (from its tilt run) enters when the study measured
+it: on small beds theta_a scatters by several degrees between packings and the outcome follows
+the absolute slope theta_a - Delta-theta (b_a = -b_dt). Without the term, runs on one bed are
+strongly alike and a test that counts them as independent rejects a true null far too often;
+with it the bed-robust and the model standard errors agree. The shift c_e / b_dt is then the
+engines' difference at equal Delta-theta and equal theta_a; how the engines' theta_a differ is
+compared separately (`theta_a_table`, `theta_a_pairs`).
+
+- agreement of all engines: likelihood-ratio test of the engine terms (chi2, df = engines - 1),
+  and a Wald test of the same terms with the bed-robust covariance (from 10 beds on);
 - the engine effect as a shift in degrees: c_e / b_dt. Engine e at Delta-theta slides as often
   as the baseline at Delta-theta + shift. Interval: the delta method on the model covariance,
   and the same with a covariance robust to runs on one bed being alike (clustered by engine and
@@ -56,16 +66,21 @@ class Terms:
     dtheta: bool
     logp: bool
     logp2: bool
+    theta_a: bool = False
+    theta_a_centre: float = 0.0
 
     @staticmethod
     def of(df: pd.DataFrame) -> Terms:
         n_dt = df.delta_theta_deg.nunique()
         n_p = df.p_star.nunique() if "p_star" in df else 0
-        return Terms(n_dt >= 2, n_p >= 2, n_p >= 3)
+        ta = df.theta_a_deg.astype(float) if "theta_a_deg" in df else pd.Series(dtype=float)
+        has_ta = bool(len(ta)) and ta.notna().all() and ta.nunique() >= 2
+        return Terms(n_dt >= 2, n_p >= 2, n_p >= 3, has_ta, float(ta.mean()) if has_ta else 0.0)
 
 
 def covariates(df: pd.DataFrame, terms: Terms) -> np.ndarray:
-    """Columns: constant, Delta-theta, log10 P*, (log10 P*)^2, as the terms allow."""
+    """Columns: constant, Delta-theta, log10 P*, (log10 P*)^2, theta_a - its mean, as the
+    terms allow."""
     cols = [np.ones(len(df))]
     if terms.dtheta:
         cols.append(df.delta_theta_deg.to_numpy(float))
@@ -74,6 +89,8 @@ def covariates(df: pd.DataFrame, terms: Terms) -> np.ndarray:
         cols.append(x)
         if terms.logp2:
             cols.append(x * x)
+    if terms.theta_a:
+        cols.append(df.theta_a_deg.to_numpy(float) - terms.theta_a_centre)
     return np.column_stack(cols)
 
 
@@ -91,6 +108,7 @@ def fit_logit(y: np.ndarray, x: np.ndarray, groups: np.ndarray | None = None):
         model = sm.GLM(y, x, family=sm.families.Binomial())
         res = model.fit() if groups is None else model.fit(cov_type="cluster",
                                                             cov_kwds={"groups": groups})
+        _ = res.llf  # computed on first use: inside, so that its overflow warnings stay here
     separated = any(issubclass(w.category, PerfectSeparationWarning) for w in caught)
     return res, separated
 
@@ -128,6 +146,7 @@ class GridFit:
     lr_stat: float
     lr_df: int
     lr_p: float
+    robust_p: float  # Wald test of the engine terms, bed-robust covariance (NaN: < 10 beds)
     separated: bool  # perfect separation: coefficients and shifts are not estimable
     shifts: pd.DataFrame  # engine, baseline, coef, coef_se, shift_deg, lo, hi, robust_lo/hi
 
@@ -138,13 +157,24 @@ class GridFit:
 
 def param_names(terms: Terms, engines: list[str]) -> list[str]:
     names = ["const"] + ["delta_theta"] * terms.dtheta + ["log10_p"] * terms.logp \
-        + ["log10_p_sq"] * terms.logp2
+        + ["log10_p_sq"] * terms.logp2 + ["theta_a"] * terms.theta_a
     return names + [f"engine[{e}]" for e in engines[1:]]
 
 
+def with_theta_a(decided: pd.DataFrame, tilts: pd.DataFrame) -> pd.DataFrame:
+    """Decided runs with their packing's theta_a (the ok tilt of the same engine and seed);
+    unchanged when some run has none (then the model goes without the term)."""
+    if not len(tilts) or "theta_a_deg" not in tilts:
+        return decided
+    ta = tilts[tilts.status == "ok"].groupby(["engine", "seed"]).theta_a_deg.first()
+    out = decided.drop(columns=["theta_a_deg"], errors="ignore").merge(
+        ta.reset_index(), on=["engine", "seed"], how="left")
+    return out if out.theta_a_deg.notna().all() else decided
+
+
 def fit_grid(decided: pd.DataFrame, baseline: str | None = None) -> GridFit | None:
-    """The regression on decided runs (columns engine, seed, delta_theta_deg, p_star, y);
-    None without two engines or without both outcomes."""
+    """The regression on decided runs (columns engine, seed, delta_theta_deg, p_star, y and,
+    optionally, theta_a_deg); None without two engines or without both outcomes."""
     engines = sorted(decided.engine.unique())
     if baseline in engines:
         engines = [baseline] + [e for e in engines if e != baseline]
@@ -158,9 +188,12 @@ def fit_grid(decided: pd.DataFrame, baseline: str | None = None) -> GridFit | No
     res, separated = fit_logit(y, x)
     stat, df, p = lr_test(y, base, extra)
     beds = pd.factorize(decided.engine.astype(str) + "/" + decided.seed.astype(str))[0]
-    robust = None
+    robust, robust_p = None, math.nan
     if beds.max() + 1 >= MIN_CLUSTERS:
         robust, _ = fit_logit(y, x, groups=beds)
+        r = np.zeros((extra.shape[1], x.shape[1]))
+        r[:, base.shape[1]:] = np.eye(extra.shape[1])
+        robust_p = float(robust.wald_test(r, scalar=True).pvalue)
     names = param_names(terms, engines)
     params, cov = np.asarray(res.params), np.asarray(res.cov_params())
     rows = []
@@ -177,7 +210,7 @@ def fit_grid(decided: pd.DataFrame, baseline: str | None = None) -> GridFit | No
                     params, np.asarray(robust.cov_params()), i, 1)
         rows.append(row)
     return GridFit(engines, terms, len(y), dict(zip(names, map(float, params), strict=True)),
-                   stat, df, p, separated, pd.DataFrame(rows))
+                   stat, df, p, robust_p, separated, pd.DataFrame(rows))
 
 
 def theta_a_table(tilts: pd.DataFrame, level: float = LEVEL) -> pd.DataFrame:

@@ -111,12 +111,15 @@ def _proportions(runs: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def grid_test(runs: pd.DataFrame, n_sim: int = 200, seed: int = 0
-              ) -> tuple[pd.DataFrame, pd.DataFrame]:
+def grid_test(runs: pd.DataFrame, tilts: pd.DataFrame | None = None, n_sim: int = 200,
+              seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
     """The whole-grid regression of a slider study: one row per engine against the baseline
     (LR test of all engine terms, shift in degrees with intervals, the smallest shift this
-    design detects with 80 % power at alpha 0.05); and the outcome counts per engine."""
+    design detects with 80 % power at alpha 0.05); and the outcome counts per engine. With
+    tilt runs the packing's theta_a is a covariate (granbench.study.agreement)."""
     decided, counts = agreement.decided_runs(runs)
+    if tilts is not None:
+        decided = agreement.with_theta_a(decided, tilts)
     fit = agreement.fit_grid(decided, baseline="reference")
     if fit is None:
         return pd.DataFrame(), counts
@@ -126,7 +129,8 @@ def grid_test(runs: pd.DataFrame, n_sim: int = 200, seed: int = 0
         detect = power.detectable_shift(truth, decided, n_sim=n_sim, seed=seed,
                                         resolution=0.1)
     out = fit.shifts.assign(lr_stat=fit.lr_stat, lr_df=fit.lr_df, lr_p=fit.lr_p,
-                            agree=bool(fit.lr_p >= ALPHA), n_decided=fit.n,
+                            robust_p=fit.robust_p, agree=bool(fit.lr_p >= ALPHA),
+                            n_decided=fit.n, theta_a_term=fit.terms.theta_a,
                             b_delta_theta=fit.params.get("delta_theta", math.nan),
                             separated=fit.separated, detectable_shift_deg=detect,
                             power_sims=n_sim if truth is not None else 0)
@@ -197,8 +201,8 @@ def compare_tables(store: Store, kind: str | None = None, n_sim: int = 200) -> C
     points = points.merge(flags.rename("agree").reset_index(), on=keys, how="left") \
         if len(flags) else points.assign(agree=None)
     tilts = store.table("tilt")
-    grid, outcomes = grid_test(runs, n_sim) if value == "phi" else (pd.DataFrame(),
-                                                                   pd.DataFrame())
+    grid, outcomes = grid_test(runs, tilts, n_sim) if value == "phi" else (pd.DataFrame(),
+                                                                          pd.DataFrame())
     every = pd.concat([runs.assign(kind=kind), tilts.assign(kind="tilt")]
                       if len(tilts) else [runs.assign(kind=kind)], ignore_index=True)
     timing = []
@@ -235,10 +239,13 @@ def grid_sentence(g: pd.DataFrame) -> str:
     can = (f"this design detects a shift of {detect:.2f} deg with 80 % power"
            if detect == detect and detect < math.inf else
            "the smallest detectable shift could not be simulated (no usable fit)")
-    return (f"Whole grid, {int(r.n_decided)} decided runs: likelihood-ratio test of the engine "
-            f"terms chi2 = {r.lr_stat:.2f} (df {int(r.lr_df)}), p = {r.lr_p:.3g}: the engines "
-            f"{verdict} at alpha {ALPHA}. Engine effect as a Delta-theta shift (95 %, delta "
-            f"method): {shifts}. At alpha {ALPHA} {can}.")
+    given = " and each packing's theta_a" if r.theta_a_term else ""
+    robust = f" (bed-robust Wald p = {r.robust_p:.3g})" if r.robust_p == r.robust_p else ""
+    return (f"Whole grid, {int(r.n_decided)} decided runs, logistic in Delta-theta, log10 P*"
+            f"{given}: likelihood-ratio test of the engine terms chi2 = {r.lr_stat:.2f} "
+            f"(df {int(r.lr_df)}), p = {r.lr_p:.3g}{robust}: the engines {verdict} at alpha "
+            f"{ALPHA}. Engine effect as a Delta-theta shift (95 %, delta method): {shifts}. "
+            f"At alpha {ALPHA} {can}.")
 
 
 def _grid_html(c: Comparison) -> str:

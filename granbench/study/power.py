@@ -20,7 +20,14 @@ import numpy as np
 import pandas as pd
 from scipy.special import expit
 
-from granbench.study.agreement import Terms, covariates, engine_columns, fit_logit, lr_test
+from granbench.study.agreement import (
+    Terms,
+    covariates,
+    engine_columns,
+    fit_logit,
+    lr_test,
+    param_names,
+)
 
 ALPHA = 0.05
 POWER = 0.8
@@ -28,17 +35,24 @@ POWER = 0.8
 
 @dataclass(frozen=True)
 class Truth:
-    """logit P(slid) = const + b_dt Delta-theta + b_p log10 P* + b_pp (log10 P*)^2."""
+    """logit P(slid) = const + b_dt Delta-theta + b_p log10 P* + b_pp (log10 P*)^2
+    + b_a (theta_a - ta_centre); a packing's theta_a scatters with standard deviation ta_sd."""
 
     const: float
     b_dt: float  # per degree; negative: far below the avalanche angle sliders stay
     b_p: float = 0.0
     b_pp: float = 0.0
+    b_a: float = 0.0  # per degree of the packing's theta_a
+    ta_centre: float = 0.0
+    ta_sd: float = 0.0
 
     def logit(self, design: pd.DataFrame, shift: np.ndarray | float = 0.0) -> np.ndarray:
         dt = design.delta_theta_deg.to_numpy(float) + shift
         x = np.log10(design.p_star.to_numpy(float)) if "p_star" in design else 0.0
-        return self.const + self.b_dt * dt + self.b_p * x + self.b_pp * x * x
+        out = self.const + self.b_dt * dt + self.b_p * x + self.b_pp * x * x
+        if self.b_a and "theta_a_deg" in design:
+            out = out + self.b_a * (design.theta_a_deg.to_numpy(float) - self.ta_centre)
+        return out
 
 
 def fit_truth(decided: pd.DataFrame) -> Truth | None:
@@ -52,18 +66,31 @@ def fit_truth(decided: pd.DataFrame) -> Truth | None:
     p = list(np.asarray(res.params, float))
     if separated or p[1] >= 0:
         return None
-    b_p = p[2] if terms.logp else 0.0
-    b_pp = p[3] if terms.logp2 else 0.0
-    return Truth(p[0], p[1], b_p, b_pp)
+    names = param_names(terms, [])
+    get = dict(zip(names, p, strict=True)).get
+    ta = Truth(0, 0)
+    if terms.theta_a:
+        per_bed = decided.groupby(["engine", "seed"]).theta_a_deg.first()
+        ta = Truth(0, 0, b_a=get("theta_a"), ta_centre=terms.theta_a_centre,
+                   ta_sd=float(per_bed.std(ddof=1)))
+    return Truth(p[0], p[1], get("log10_p", 0.0), get("log10_p_sq", 0.0), ta.b_a,
+                 ta.ta_centre, ta.ta_sd)
 
 
 def grid_design(delta_theta: list[float], p_star: list[float], engines: list[str],
-                packings: int) -> pd.DataFrame:
+                packings: int, truth: Truth | None = None, seed: int = 0) -> pd.DataFrame:
     """Every grid point on every packing and engine, as a study runs it (packing by packing:
-    the first k packings of a larger design are its first rows)."""
+    the first k packings of a larger design are its first rows). With a truth whose theta_a
+    scatters, each engine's packing gets a theta_a drawn from its own stream (the same for
+    every size)."""
     idx = pd.MultiIndex.from_product([range(packings), engines, delta_theta, p_star],
                                      names=["seed", "engine", "delta_theta_deg", "p_star"])
-    return idx.to_frame(index=False)
+    out = idx.to_frame(index=False)
+    if truth is not None and truth.b_a and truth.ta_sd > 0:
+        ta = np.concatenate([np.random.default_rng([seed, j, 1]).normal(
+            truth.ta_centre, truth.ta_sd, len(engines)) for j in range(packings)])
+        out["theta_a_deg"] = np.repeat(ta, len(delta_theta) * len(p_star))
+    return out
 
 
 def _packing_draws(n_sim: int, per_packing: int, packings: int, seed: int) -> np.ndarray:
@@ -137,8 +164,8 @@ def size_study(truth: Truth, delta_theta: list[float], p_star: list[float],
 
     def rate(k: int) -> float:
         u = _packing_draws(n_sim, points * len(engines), k, seed)
-        return rejection_rate(truth, grid_design(delta_theta, p_star, engines, k), shift,
-                              alpha=alpha, uniforms=u)
+        return rejection_rate(truth, grid_design(delta_theta, p_star, engines, k, truth, seed),
+                              shift, alpha=alpha, uniforms=u)
 
     lo, hi = 1, 2
     while (r_hi := rate(hi)) < power:
