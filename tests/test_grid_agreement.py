@@ -254,3 +254,20 @@ def test_theta_a_joins_each_run_to_its_own_packing():
     assert joined.theta_a_deg.tolist() == [30.0, 25.0, 28.0]
     failed = tilts.assign(status=["ok", "timeout", "ok", "ok"])
     assert "theta_a_deg" not in agreement.with_theta_a(decided, failed)  # not for some only
+
+
+def test_perfect_separation_gives_no_verdict(tmp_path):
+    root = tmp_path / "sep"
+    store = slider_study(root, 0.0, 1, seed=0)
+    for r in store.records():  # liggghts always slides, the reference never: separated
+        store.put({**r, "summary": {"outcome": "slid" if r["engine"] == "liggghts"
+                                    else "stopped"}})
+    c = compare_tables(store, n_sim=50)
+    g = c.grid_test.iloc[0]
+    assert g.separated and math.isnan(g.lr_p) and g.agree is None
+    assert "no verdict" in write_compare(root, c).read_text()
+    design = power.grid_design(DT, PS, ["liggghts", "yade"], 1)
+    y = design.engine.eq("liggghts").to_numpy(float)
+    base = agreement.covariates(design, agreement.Terms.of(design))
+    extra = agreement.engine_columns(design.engine.to_numpy(), ["liggghts", "yade"])
+    assert math.isnan(agreement.lr_test(y, base, extra)[2])  # a simulated study: no rejection

@@ -114,13 +114,15 @@ def fit_logit(y: np.ndarray, x: np.ndarray, groups: np.ndarray | None = None):
 
 
 def lr_test(y: np.ndarray, base: np.ndarray, extra: np.ndarray) -> tuple[float, int, float]:
-    """Likelihood-ratio statistic, df and p-value of the `extra` columns."""
+    """Likelihood-ratio statistic, df and p-value of the `extra` columns. Perfect separation
+    of the full model (its likelihood has no maximum) gives p = NaN: no verdict."""
     if extra.shape[1] == 0 or y.min() == y.max():
         return 0.0, extra.shape[1], 1.0
-    full, _ = fit_logit(y, np.column_stack([base, extra]))
+    full, separated = fit_logit(y, np.column_stack([base, extra]))
     reduced, _ = fit_logit(y, base)
     stat = max(0.0, 2.0 * (full.llf - reduced.llf))
-    return stat, extra.shape[1], float(stats.chi2.sf(stat, extra.shape[1]))
+    p = math.nan if separated else float(stats.chi2.sf(stat, extra.shape[1]))
+    return stat, extra.shape[1], p
 
 
 def ratio_interval(params: np.ndarray, cov: np.ndarray, i: int, j: int,

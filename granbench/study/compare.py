@@ -129,7 +129,8 @@ def grid_test(runs: pd.DataFrame, tilts: pd.DataFrame | None = None, n_sim: int 
         detect = power.detectable_shift(truth, decided, n_sim=n_sim, seed=seed,
                                         resolution=0.1)
     out = fit.shifts.assign(lr_stat=fit.lr_stat, lr_df=fit.lr_df, lr_p=fit.lr_p,
-                            robust_p=fit.robust_p, agree=bool(fit.lr_p >= ALPHA),
+                            robust_p=fit.robust_p,
+                            agree=None if fit.lr_p != fit.lr_p else bool(fit.lr_p >= ALPHA),
                             n_decided=fit.n, theta_a_term=fit.terms.theta_a,
                             b_delta_theta=fit.params.get("delta_theta", math.nan),
                             separated=fit.separated, detectable_shift_deg=detect,
@@ -232,9 +233,15 @@ def _table(df: pd.DataFrame) -> str:
 def grid_sentence(g: pd.DataFrame) -> str:
     """The whole-grid test in one sentence (plain text)."""
     r = g.iloc[0]
+    if r.separated:
+        return (f"Whole grid, {int(r.n_decided)} decided runs: the outcomes are perfectly "
+                "separated by the model's terms (too few runs for it), so the likelihood has "
+                "no maximum: no verdict and no shift.")
     verdict = "agree" if r.lr_p >= ALPHA else "disagree"
     shifts = "; ".join(f"{e.engine} - {e.baseline}: {e.shift_deg:+.2f} deg "
                        f"[{e.shift_lo:+.2f}, {e.shift_hi:+.2f}]" for e in g.itertuples())
+    if r.b_delta_theta != r.b_delta_theta:
+        shifts = "none in degrees (the grid has one Delta-theta)"
     detect = r.detectable_shift_deg
     can = (f"this design detects a shift of {detect:.2f} deg with 80 % power"
            if detect == detect and detect < math.inf else
