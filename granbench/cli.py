@@ -18,7 +18,7 @@ from granbench import __version__, catalog
 from granbench.engines import ENGINES, get_engine
 from granbench.errors import GranbenchError, InputError
 from granbench.params import parse_set_options
-from granbench.verify import suite
+from granbench.verify import checks, suite
 
 
 class _Parser(argparse.ArgumentParser):
@@ -82,6 +82,16 @@ def build_parser() -> argparse.ArgumentParser:
     cp = sub.add_parser("compare", help="per engine: the same grid points' outcomes with "
                         "intervals, agreement flags, wall time (DIR/compare/index.html)")
     cp.add_argument("dir", type=Path)
+
+    pc = sub.add_parser("plan-compare", help="packings a slider comparison needs to detect a "
+                        "Delta-theta shift, simulated from a pilot study's outcomes")
+    pc.add_argument("pilot", type=Path, help="a slider study directory (any engines)")
+    pc.add_argument("--study", type=Path, help="the planned study file (its grid and engines; "
+                    "default: the pilot's)")
+    pc.add_argument("--shift", type=float, default=1.0, help="shift to detect [deg]")
+    pc.add_argument("--power", type=float, default=0.8, help="power wanted (0.5 to 0.99)")
+    pc.add_argument("--alpha", type=float, default=0.05, help="test level (0.001 to 0.2)")
+    pc.add_argument("--sims", type=int, default=200, help="simulated studies per evaluation")
 
     bn = sub.add_parser("bench", help="benchmarks: stability | overhead | accuracy | sampling "
                         "| report (see granbench bench -h)", add_help=False)
@@ -174,10 +184,6 @@ def cmd_params(args) -> int:
     return 0
 
 
-def _fmt(x) -> str:
-    return "-" if x is None else f"{x:.6g}"
-
-
 def cmd_verify(args) -> int:
     for n in args.case or []:
         if n not in suite.item_names():
@@ -188,18 +194,15 @@ def cmd_verify(args) -> int:
     if not engines:
         raise InputError("--engine", "no engine is installed; run `granbench doctor`")
     workdir = args.workdir or Path(tempfile.mkdtemp(prefix="granbench-verify-"))
-    header = f"{'case':32s} {'quantity':18s} {'engine':9s} {'expected':>12s} " \
-             f"{'value':>12s} {'rel.err':>9s}  pass"
-    print(header)
+    print(checks.header())
 
-    def show(row: suite.Row) -> None:
-        print(f"{row.case:32s} {row.quantity:18s} {row.engine:9s} {_fmt(row.expected):>12s} "
-              f"{_fmt(row.value):>12s} {_fmt(row.rel_error):>9s}  "
-              f"{'yes' if row.passed else 'NO'}" + (f"  ({row.note})" if row.note else ""),
-              flush=True)
+    def show(row: checks.Row) -> None:
+        print(checks.line(row), flush=True)
 
     rows = suite.run_suite(engines, workdir, args.case, on_row=show)
     failed = [r for r in rows if not r.passed]
+    if len(engines) < 2 and any(suite.item(n).agree for n in {r.case for r in rows}):
+        print("agree rows (engines against each other, no analytic answer) need two engines")
     print(f"{len(rows) - len(failed)}/{len(rows)} checks passed; runs in {workdir}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -373,9 +376,60 @@ def cmd_pack(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from granbench.study.compare import write_compare
+    from granbench.study.compare import compare_tables, grid_sentence, write_compare
+    from granbench.study.store import Store
 
-    print(write_compare(_study_dir(args.dir)))
+    c = compare_tables(Store(_study_dir(args.dir)))
+    if len(c.grid_test):
+        print(grid_sentence(c.grid_test))
+    print(write_compare(args.dir, c))
+    return 0
+
+
+def _in_range(name: str, value: float, lo: float, hi: float) -> None:
+    if not lo <= value <= hi:
+        raise InputError(name, f"expected a number in [{lo:g}, {hi:g}], got {value:g}")
+
+
+def cmd_plan_compare(args) -> int:
+    from granbench.study import agreement, power, spec
+    from granbench.study.store import Store
+
+    _in_range("--shift", args.shift, 0.05, 30.0)
+    _in_range("--power", args.power, 0.5, 0.99)
+    _in_range("--alpha", args.alpha, 0.001, 0.2)
+    _in_range("--sims", args.sims, 20, 10000)
+    meta = json.loads((_study_dir(args.pilot) / "study.json").read_text())
+    if meta["scene"] != "slider":
+        raise InputError("PILOT", f"{args.pilot} is a {meta['scene']} study; plans are for "
+                         "slider studies")
+    grid, engines = meta["grid"], study_engines(meta)
+    if args.study:
+        planned = spec.load(args.study)
+        grid, engines = planned.grid, list(planned.engines)
+    if len(engines) < 2:
+        raise InputError("--study", "a comparison needs two engines or more; give a study "
+                         "file with engines = [...]")
+    if not {"delta_theta_deg", "p_star"} <= set(grid):
+        raise InputError("--study", "the grid needs delta_theta_deg and p_star")
+    pilot = Store(args.pilot)
+    decided, _ = agreement.decided_runs(pilot.table("slider"))
+    decided = agreement.with_theta_a(decided, pilot.table("tilt"))
+    truth = power.fit_truth(decided) if len(decided) else None
+    if truth is None:
+        raise InputError("PILOT", f"{args.pilot}: its decided runs give no outcome model "
+                         "(one outcome only, one Delta-theta, or perfect separation)")
+    size = power.size_study(truth, [float(v) for v in grid["delta_theta_deg"]],
+                            [float(v) for v in grid["p_star"]], engines, args.shift,
+                            args.power, args.alpha, args.sims)
+    print(f"model from {len(decided)} decided pilot runs: logit P(slid) = {truth.const:.3f} "
+          f"{truth.b_dt:+.3f} dtheta {truth.b_p:+.3f} log10P* {truth.b_pp:+.3f} log10P*^2"
+          + (f" {truth.b_a:+.3f} (theta_a - {truth.ta_centre:.2f}); theta_a sd "
+             f"{truth.ta_sd:.2f} deg over packings" if truth.b_a else ""))
+    print(f"grid {len(grid['delta_theta_deg'])} x {len(grid['p_star'])} on "
+          f"{', '.join(engines)}: {size.packings} packings per engine detect "
+          f"{args.shift:g} deg with power {size.power:.2f} at alpha {args.alpha:g} "
+          f"({size.runs_per_engine} slider runs per engine)")
     return 0
 
 
@@ -389,7 +443,7 @@ COMMANDS = {"doctor": cmd_doctor, "render": cmd_render, "params": cmd_params,
             "verify": cmd_verify, "run-scene": cmd_run_scene, "run": cmd_run,
             "status": cmd_status, "report": cmd_report, "compare": cmd_compare,
             "export": cmd_export, "bench": cmd_bench, "findings": cmd_findings,
-            "pack": cmd_pack}
+            "pack": cmd_pack, "plan-compare": cmd_plan_compare}
 
 
 def main(argv: list[str] | None = None) -> int:
