@@ -53,3 +53,21 @@ class RunTimeout(RunFailure):
 
 class EngineNotFound(RunFailure):
     status = "engine_not_found"
+
+
+class Interrupted(GranbenchError):
+    """A study stopped by Ctrl-C (SIGINT, exit 130) or SIGTERM (143): finished runs kept."""
+
+    def __init__(self, signum: int, done: int, pending: int):
+        self.exit_code = 128 + signum
+        super().__init__(f"interrupted: {done} done, {pending} pending; run again to resume")
+
+
+class Fault(GranbenchError):
+    """The machine failed us (disk full, read-only file system...): `path: cause`, exit 1."""
+
+    @classmethod
+    def of(cls, exc: OSError, what: str = "") -> Fault:
+        path = exc.filename or "?"
+        cause = exc.strerror or type(exc).__name__
+        return cls(f"{path}: {cause}" + (f"; {what}" if what else ""))

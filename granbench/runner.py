@@ -15,15 +15,12 @@ line did not finish its deck and is not trusted.
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
 import time
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from pathlib import Path
 
-from granbench import errors
+from granbench import errors, procs
 
 STATUS_MARKER = "GRANBENCH_STATUS"
 
@@ -107,25 +104,15 @@ def tail(text: str, lines: int = 25) -> str:
 
 def execute(argv: list[str], cwd: Path, timeout_s: float, env: dict[str, str] | None = None,
             stdout_name: str = "stdout.txt", stderr_name: str = "stderr.txt") -> ProcessOutcome:
-    """Run argv in cwd with a wall-clock timeout; the whole process group is killed on timeout
-    (mpirun spawns children that would otherwise outlive it)."""
+    """Run argv in cwd with a wall-clock timeout. The whole process group is killed however
+    this ends (mpirun spawns children that would otherwise outlive it), and the engine dies
+    with granbench (granbench.procs); a requested stop raises procs.Stopped."""
     cwd.mkdir(parents=True, exist_ok=True)
     out_p, err_p = cwd / stdout_name, cwd / stderr_name
     t0 = time.perf_counter()
     with open(out_p, "wb") as out, open(err_p, "wb") as err:
-        proc = subprocess.Popen(argv, cwd=cwd, stdout=out, stderr=err, stdin=subprocess.DEVNULL,
-                                env=env, start_new_session=True)
-        try:
-            rc: int | None = proc.wait(timeout=timeout_s)
-            timed_out = False
-        except subprocess.TimeoutExpired:
-            timed_out = True
-            rc = None
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            proc.wait()
+        proc = procs.spawn(argv, cwd, out, err, env)
+        rc, timed_out = procs.wait(proc, timeout_s)
     return ProcessOutcome(argv, rc, timed_out, time.perf_counter() - t0, out_p, err_p)
 
 

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from granbench import catalog
+from granbench import catalog, procs
 from granbench.engines import get_engine
-from granbench.errors import GranbenchError, InputError
+from granbench.errors import Fault, GranbenchError, InputError, Interrupted
 from granbench.params import with_overrides
 from granbench.scenes.bed import BedParams
 from granbench.scenes.run import run_scene
@@ -102,15 +102,18 @@ def run_task(task: Task, workroot: str, timeout_s: float, nprocs: int = 1
         return {**base, "status": "engine_not_found", "engine_version": here or "",
                 "message": f"{engine.name} here is {here or 'not installed'}, the study "
                 f"expects {task.version}", "summary": {}, "log_tail": "", "wall_s": 0.0}
-    rundir = Path(os.environ.get("GRANBENCH_WORKDIR") or workroot) / task.id
-    try:
-        r = run_scene(task.kind, engine, task.params, rundir, timeout_s, nprocs=nprocs)
-        return {**base, "status": r.run.status.value, "message": r.run.message,
-                "engine_version": r.run.engine_version, "summary": r.summary,
-                "log_tail": r.run.log_tail, "wall_s": time.perf_counter() - t0}
-    except GranbenchError as exc:  # e.g. a grid point the engine refuses: a failed run
-        return {**base, "status": "deck_error", "message": str(exc), "engine_version": "",
-                "summary": {}, "log_tail": "", "wall_s": time.perf_counter() - t0}
+    # a directory no process of an earlier attempt (say, of a killed study) still writes
+    with procs.claim_dir(Path(os.environ.get("GRANBENCH_WORKDIR") or workroot) / task.id
+                         ) as rundir:
+        try:
+            r = run_scene(task.kind, engine, task.params, rundir, timeout_s, nprocs=nprocs)
+            return {**base, "status": r.run.status.value, "message": r.run.message,
+                    "engine_version": r.run.engine_version, "summary": r.summary,
+                    "log_tail": r.run.log_tail, "wall_s": time.perf_counter() - t0}
+        except GranbenchError as exc:  # e.g. a grid point the engine refuses: a failed run
+            return {**base, "status": "deck_error", "message": str(exc),
+                    "engine_version": "", "summary": {}, "log_tail": "",
+                    "wall_s": time.perf_counter() - t0}
 
 
 class Progress:
@@ -162,21 +165,83 @@ def _theta(store: Store, task: Task, log: Callable[[str], None]) -> float | None
     return None
 
 
+def _writable_dir(path: Path, field: str, hint: str = "") -> None:
+    """Refuse, before anything runs, a directory that cannot be created or written (a file,
+    under a file, read-only): one line naming the path and the cause."""
+    if path.exists() and not path.is_dir():
+        raise InputError(field, f"{path} is a file, not a directory" + hint)
+    probe = path / f".granbench-probe{os.getpid()}"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(field, f"{path}: cannot write there ({exc.strerror or exc})"
+                         + hint) from None
+
+
+def preflight(study: Study, scheduler: str | None) -> None:
+    _writable_dir(Path(study.out), "out")
+    if scheduler is None:  # on a cluster these live on the workers
+        from granbench.scenes.run import cache_dir
+
+        _writable_dir(cache_dir() / "beds", "GRANBENCH_CACHE",
+                      "; set GRANBENCH_CACHE to a writable directory")
+        work = os.environ.get("GRANBENCH_WORKDIR")
+        if work:
+            _writable_dir(Path(work), "GRANBENCH_WORKDIR")
+
+
+def expected_runs(study: Study) -> int:
+    per_engine = study.repeats * (len(study.points()) + (study.theta_a == "tilt"))
+    return per_engine * len(study.run_engines)
+
+
+def done_runs(store: Store, engines: tuple[str, ...]) -> int:
+    return sum(e.engine in engines for e in store.entries()[0].values())
+
+
 def run_study(study: Study, workers: int | None = None, retry_failed: bool = False,
               timeout_s: float = 3600.0, quiet: bool = False,
               log: Callable[[str], None] = print, scheduler: str | None = None
               ) -> dict[str, int]:
     """Every run of the study's selected engines; `scheduler` is a Dask scheduler address
     (or scheduler file) instead of the local pool. Returns ok / failed counts. Local workers
-    default to the cores divided by the study's processes per run."""
+    default to the cores divided by the study's processes per run.
+
+    SIGINT / SIGTERM stop the queue at once and kill the running engines; finished runs are
+    kept and Interrupted says how many. A file-system fault (disk full, read-only) stops the
+    study the same way and raises Fault naming the path."""
+    if not math.isfinite(timeout_s) or timeout_s <= 0:
+        raise InputError("--timeout", f"{timeout_s!r}; allowed: a finite number of seconds > 0")
+    preflight(study, scheduler)
     store = Store(Path(study.out))
+    try:
+        with procs.stop_on_signals() as received:
+            try:
+                _study(study, store, workers, retry_failed, timeout_s, quiet, log, scheduler)
+            except OSError as exc:
+                procs.request_stop()
+                raise Fault.of(exc, "the study stopped; finished runs are kept") from None
+            if received:
+                total = expected_runs(study)
+                done = done_runs(store, study.run_engines)
+                raise Interrupted(received[0], done, max(0, total - done))
+    finally:
+        procs.reset()
+    return status_counts(store)
+
+
+def _study(study: Study, store: Store, workers: int | None, retry_failed: bool,
+           timeout_s: float, quiet: bool, log: Callable[[str], None], scheduler: str | None
+           ) -> None:
     engines = study.run_engines
     if workers is None and scheduler is None:
         workers = max(1, (os.cpu_count() or 1) // study.nprocs)
-    with make_pool(scheduler, workers) as pool, store.lock():
+    with make_pool(scheduler, workers) as pool, store.lock(), store.repairing():
         versions = pool.versions(engines, log)
         store.reconcile_index()  # after a kill -9 the index may lack the last line
-        store.root.joinpath("study.json").write_text(json.dumps(study.as_json(), indent=1))
+        store.write_text("study.json", json.dumps(study.as_json(), indent=1))
         log(f"study {study.name}: scene {study.scene} on "
             + ", ".join(f"{e} ({versions[e]})" for e in engines)
             + f", {len(study.points())} points x {study.repeats} packings -> {store.root}"
@@ -188,6 +253,9 @@ def run_study(study: Study, workers: int | None = None, retry_failed: bool = Fal
         n_scene = len(study.points()) * study.repeats * len(engines)
         progress = Progress(len(todo) + n_scene, quiet)
         _run(pool, todo, store, timeout_s, progress, log, study.nprocs)
+        if procs.stopping():
+            progress.close()
+            return
         fixed_theta = None if study.theta_a in ("tilt", None) else float(study.theta_a)
         thetas = {(t.engine, t.seed): _theta(store, t, log) for t in tilts} if tilts else \
             {(e, s): fixed_theta for e in engines for s in seeds}
@@ -204,9 +272,10 @@ def run_study(study: Study, workers: int | None = None, retry_failed: bool = Fal
         progress.total = progress.done + len(todo)
         _run(pool, todo, store, timeout_s, progress, log, study.nprocs)
         progress.close()
+        if procs.stopping():  # the next run rebuilds study.h5 from the records
+            return
         store.reconcile_index()
         store.write_h5()
-    return status_counts(store)
 
 
 def status_counts(store: Store, engine: str | None = None) -> dict[str, int]:

@@ -11,12 +11,14 @@ from __future__ import annotations
 import json
 import os
 import socket
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
+from granbench import procs
 from granbench.engines import get_engine
 from granbench.errors import GranbenchError, InputError
 
@@ -81,14 +83,31 @@ class LocalPool(Pool):
         return out
 
     def run(self, fn, tasks, on_done, log) -> None:
+        """Stops submitting once a stop is requested (procs.request_stop: a signal, a
+        fault); runs ended by the stop raise procs.Stopped and are not handed back, runs
+        that finished meanwhile are."""
         if not tasks:
             return
         with ThreadPoolExecutor(max_workers=self.limit) as pool:
             futures = {pool.submit(fn, t): t for t in tasks}
-            while futures:
-                done, _ = wait(futures, return_when=FIRST_COMPLETED)
-                for f in done:
-                    on_done(futures.pop(f), f.result())
+            try:
+                while futures:
+                    if procs.stopping():
+                        for f in [f for f in futures if f.cancel()]:
+                            futures.pop(f)
+                    done, _ = wait(futures, timeout=0.2, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        task = futures.pop(f)
+                        try:
+                            result = f.result()
+                        except procs.Stopped:
+                            continue
+                        on_done(task, result)
+            except BaseException:  # a fault here: end the other runs at once
+                procs.request_stop()
+                for f in futures:
+                    f.cancel()
+                raise
 
 
 class DaskPool(Pool):
@@ -158,7 +177,15 @@ class DaskPool(Pool):
 
         ac = d.as_completed(loop=self.client.loop)
         submit()
-        for f in ac:
+        while running:
+            if procs.stopping():  # cancel the queue, then kill the engines still running
+                self.client.cancel(list(running))
+                self.client.run(procs.kill_live)
+                return
+            if not ac.has_ready():
+                time.sleep(0.1)
+                continue
+            f = next(ac)
             t = running.pop(f)
             try:
                 result = f.result()
