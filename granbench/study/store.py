@@ -13,15 +13,23 @@ record whose inode has no matching line (killed between the rename and the appen
 run) is read from its JSON, and a line whose record is gone counts for nothing. `granbench run`
 rewrites the index from the records whenever the two disagree.
 
+Every file is written through a temporary file that is fsynced before the rename (and the
+directory after it), so that a power cut cannot leave a renamed but empty record. A record that
+is damaged all the same (0 bytes, torn, not a record) is never fatal: `granbench run` moves it
+to records/quarantine/ and runs it again; `status`, `report` and `export` pass over it.
+
 A run id is a hash of the engine, its version and the fully resolved parameters.
 """
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import json
 import os
+import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -34,6 +42,51 @@ if TYPE_CHECKING:  # pandas and h5py are imported where used: `status` must star
     import pandas as pd
 
 INDEX = "index.tsv"
+QUARANTINE = "quarantine"
+RECORD_KEYS = ("id", "kind", "engine", "status")
+
+
+def atomic_write(path: Path, data: bytes) -> int:
+    """Write `data` to `path` via a fsynced temporary file and a rename; returns the inode.
+    The temporary file is removed when the write fails (e.g. the disk is full)."""
+    tmp = path.with_name(f"{path.name}.tmp{os.getpid()}-{threading.get_ident()}")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+            inode = os.fstat(fh.fileno()).st_ino
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    _fsync_dir(path.parent)
+    return inode
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # some file systems cannot fsync a directory: the rename still stands
+        pass
+    finally:
+        os.close(fd)
+
+
+def parse_record(text: str) -> dict[str, Any] | None:
+    """The record in `text`, or None when it is damaged (empty, torn, not a record)."""
+    try:
+        r = json.loads(text)
+    except ValueError:
+        return None
+    if not isinstance(r, dict) or not all(isinstance(r.get(k), str) for k in RECORD_KEYS):
+        return None
+    return r
 
 
 def run_id(kind: str, engine: str, version: str, params: dict[str, Any]) -> str:
@@ -56,29 +109,53 @@ def _line(rid: str, e: Entry) -> str:
 
 
 class Store:
-    def __init__(self, root: Path):
-        self.root = Path(root)
-        self.records_dir = self.root / "records"
-        self.index_path = self.root / INDEX
-
     def has(self, rid: str) -> bool:
         return (self.records_dir / f"{rid}.json").exists()
 
-    def get(self, rid: str) -> dict[str, Any] | None:
+    def __init__(self, root: Path, repair: bool = False):
+        """`repair`: move damaged records to records/quarantine/ (with the lock held, as
+        `granbench run` does); otherwise they are only passed over."""
+        self.root = Path(root)
+        self.records_dir = self.root / "records"
+        self.index_path = self.root / INDEX
+        self.repair = repair
+        self.damaged: list[Path] = []  # damaged records met (and quarantined when repairing)
+
+    def _load(self, path: Path) -> dict[str, Any] | None:
+        """The record at path; None when absent or damaged."""
         try:
-            return json.loads((self.records_dir / f"{rid}.json").read_text())
+            text = path.read_text(errors="replace")
         except FileNotFoundError:
             return None
+        r = parse_record(text)
+        if r is None:
+            self._damaged(path)
+        return r
+
+    def _damaged(self, path: Path) -> None:
+        if path in self.damaged:
+            return
+        self.damaged.append(path)
+        if not self.repair:
+            return
+        qdir = self.records_dir / QUARANTINE
+        qdir.mkdir(exist_ok=True)
+        os.replace(path, qdir / f"{path.name}.{time.strftime('%Y%m%dT%H%M%S')}")
+
+    def get(self, rid: str) -> dict[str, Any] | None:
+        return self._load(self.records_dir / f"{rid}.json")
+
+    def write_text(self, name: str, text: str) -> Path:
+        """A file of the study directory (e.g. study.json), written atomically."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        atomic_write(self.root / name, text.encode())
+        return self.root / name
 
     def put(self, record: dict[str, Any]) -> None:
         self.records_dir.mkdir(parents=True, exist_ok=True)
         record = {**record, "granbench_version": __version__}
         final = self.records_dir / f"{record['id']}.json"
-        tmp = final.with_suffix(f".tmp{os.getpid()}")
-        with open(tmp, "w") as fh:
-            fh.write(json.dumps(record, indent=1, default=str))
-            inode = str(os.fstat(fh.fileno()).st_ino)
-        os.replace(tmp, final)
+        inode = str(atomic_write(final, json.dumps(record, indent=1, default=str).encode()))
         self._append(_line(record["id"], Entry(record["kind"], record["engine"],
                                                record["status"], inode)))
 
@@ -119,10 +196,9 @@ class Store:
                         continue
                     rid, inode = de.name[:-5], str(de.inode())
                     e = indexed.get(rid)
-                    if e is None or e.inode != inode:
-                        try:
-                            r = json.loads(Path(de.path).read_text())
-                        except FileNotFoundError:  # removed since the listing
+                    if e is None or e.inode != inode or de.stat().st_size == 0:
+                        r = self._load(Path(de.path))
+                        if r is None:  # removed since the listing, or damaged
                             continue
                         e = Entry(r["kind"], r["engine"], r["status"], inode)
                     out[rid] = e
@@ -134,9 +210,8 @@ class Store:
         entries, stale = self.entries()
         if not stale:
             return False
-        tmp = self.index_path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text("".join(_line(rid, e) for rid, e in sorted(entries.items())))
-        os.replace(tmp, self.index_path)
+        atomic_write(self.index_path,
+                     "".join(_line(rid, e) for rid, e in sorted(entries.items())).encode())
         return True
 
     def counts(self, engine: str | None = None) -> dict[str, int]:
@@ -151,7 +226,12 @@ class Store:
     def records(self) -> list[dict[str, Any]]:
         if not self.records_dir.is_dir():
             return []
-        return [json.loads(p.read_text()) for p in sorted(self.records_dir.glob("*.json"))]
+        out = []
+        for p in sorted(self.records_dir.glob("*.json")):
+            r = self._load(p)
+            if r is not None:
+                out.append(r)
+        return out
 
     def table(self, kind: str) -> pd.DataFrame:
         import pandas as pd
@@ -171,7 +251,7 @@ class Store:
         import numpy as np
 
         final = self.root / "study.h5"
-        tmp = final.with_suffix(f".tmp{os.getpid()}")
+        tmp = final.with_name(f"study.h5.tmp{os.getpid()}")
         records = self.records()
         with h5py.File(tmp, "w") as h5:
             h5.attrs["granbench_version"] = __version__
@@ -185,8 +265,21 @@ class Store:
                     g.create_dataset(col, data=arr)
             h5.create_dataset("records", data=np.asarray(
                 [json.dumps(r, default=str) for r in records], dtype=h5py.string_dtype()))
+            h5.flush()
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
         os.replace(tmp, final)
+        _fsync_dir(self.root)
         return final
+
+    @contextmanager
+    def repairing(self) -> Iterator[None]:
+        """Quarantine damaged records while this (the lock holder) runs."""
+        self.repair = True
+        try:
+            yield
+        finally:
+            self.repair = False
 
     @contextmanager
     def lock(self) -> Iterator[None]:
