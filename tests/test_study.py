@@ -51,7 +51,7 @@ def write(tmp_path: Path, text: str) -> Path:
     (("repeats = 2", "repeats = 2\ncolour = 1"), "s.toml: study.colour: unknown key"),
     (("p_star = [0.2, 5.0]", "p_star = 0.5"), "s.toml: grid.p_star: expected a non-empty list"),
     (("p_star = [0.2, 5.0]", "p_star = [0.2, -5.0]"), "s.toml: p_star: -5.0 is out of range"),
-    (("young_pa = 5.0e6", "young_pa = \"soft\""), "s.toml: young_pa: expected a number"),
+    (("young_pa = 5.0e6", "young_pa = \"soft\""), "s.toml: fixed.young_pa: expected a number"),
     (("engine = \"liggghts\"", "engine = \"abaqus\""), "s.toml: study.engine: 'abaqus' is not"),
     (("scene = \"slider\"", "scene = \"lunch\""), "s.toml: study.scene: 'lunch' is not"),
     (("delta_theta_deg = [3.0]\np_star = [0.2, 5.0]", ""), "s.toml: grid: empty grid"),

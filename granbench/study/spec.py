@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ from granbench.errors import InputError
 from granbench.params import fields_of, with_overrides
 from granbench.scenes.bed import BedParams
 from granbench.scenes.tilt import TiltParams
+from granbench.study import checks
 
 STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out", "nprocs"}
 SWEEPABLE_SCENES = ("slider", "point-load", "drag")
@@ -149,12 +149,8 @@ def _nprocs(path: Path, head: dict[str, Any], override: int | None,
 def load(path: Path, engine: str | None = None, out: str | None = None,
          nprocs: int | None = None) -> Study:
     """`engine`, `out`, `nprocs`: the command line's overrides of the file's values."""
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError as exc:
-        raise InputError("STUDY", f"no such file {str(path)!r}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path.name}", f"not valid TOML: {exc}") from exc
+    doc = checks.read_doc(path)
+    checks.check_tables(path, doc)
     extra = set(doc) - {"study", "fixed", "grid", "tilt"}
     if extra:
         raise _err(path, sorted(extra)[0], "unknown table; allowed: study, fixed, grid, tilt")
@@ -163,6 +159,7 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
         if key not in STUDY_KEYS:
             raise _err(path, f"study.{key}", "unknown key; allowed: "
                        + ", ".join(sorted(STUDY_KEYS)))
+    checks.check_head(path, head)
     scene = head.get("scene", "slider")
     if scene not in SWEEPABLE_SCENES:
         raise _err(path, "study.scene", f"{scene!r} is not allowed; one of "
@@ -189,6 +186,10 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
             raise _err(path, f"grid.{key}", "expected a non-empty list of values")
+    checks.check_types(path, "fixed", fixed, known)
+    checks.check_types(path, "grid", grid, known, listed=True)
+    checks.check_types(path, "tilt", tilt, fields_of(TiltParams))
+    checks.check_grid(path, fixed, grid, repeats, len(selected or engines))
     study = Study(str(path), head.get("name", path.stem), scene, engines, repeats, theta_a,
                   out or head.get("out", f"results/{path.stem}"), fixed, grid, tilt,
                   selected, _nprocs(path, head, nprocs, selected or engines))
