@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import sys
@@ -16,9 +17,20 @@ from pathlib import Path
 
 from granbench import __version__, catalog
 from granbench.engines import ENGINES, get_engine
-from granbench.errors import GranbenchError, InputError
+from granbench.errors import GranbenchError, InputError, Interrupted
 from granbench.params import parse_set_options
 from granbench.verify import suite
+
+
+def _timeout(text: str) -> float:
+    """--timeout: a finite number of seconds > 0 (nan would disable it, 0 fail every run)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}; allowed: a finite number of seconds > 0")
+    return value
 
 
 class _Parser(argparse.ArgumentParser):
@@ -51,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="override a parameter (repeatable); see `granbench params SCENE`")
     rs.add_argument("--seed", type=int, help="packing number (same as --set seed=N)")
-    rs.add_argument("--timeout", type=float, default=3600.0, help="wall-clock limit per run [s]")
+    rs.add_argument("--timeout", type=_timeout, default=3600.0, help="wall-clock limit per run [s]")
     rs.add_argument("--nprocs", type=int, default=1, help="processes per engine run: LIGGGHTS "
                     "MPI ranks (mpirun), YADE threads; the reference runs on one core")
     rs.add_argument("-o", "--out", required=True, type=Path, help="output directory")
@@ -70,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--out", help="study directory (default: the study's `out`)")
     st.add_argument("--retry-failed", action="store_true", help="run failed runs again")
     st.add_argument("--dry-run", action="store_true", help="validate and list, run nothing")
-    st.add_argument("--timeout", type=float, default=3600.0, help="wall-clock limit per run [s]")
+    st.add_argument("--timeout", type=_timeout, default=3600.0, help="wall-clock limit per run [s]")
     st.add_argument("--nprocs", type=int, help="processes per run (default: the study's "
                     "`nprocs`, else 1); local workers default to the cores / nprocs")
 
@@ -228,6 +240,26 @@ def _study_dir(path: Path) -> Path:
     return path
 
 
+def _study_json(path: Path) -> dict:
+    """DIR/study.json, or one line saying it is damaged."""
+    try:
+        spec = json.loads((path / "study.json").read_text(errors="replace"))
+    except ValueError as exc:
+        raise InputError("DIR", f"{path / 'study.json'} is damaged ({exc}); `granbench run` "
+                         "on the study file writes it again") from None
+    if not isinstance(spec, dict) or not isinstance(spec.get("grid"), dict):
+        raise InputError("DIR", f"{path / 'study.json'} is damaged (not a study definition); "
+                         "`granbench run` on the study file writes it again")
+    return spec
+
+
+def _warn_damaged(store) -> None:
+    if store.damaged:
+        print(f"granbench: {len(store.damaged)} damaged record(s) passed over, e.g. "
+              f"{store.damaged[0]}; `granbench run` quarantines and redoes them",
+              file=sys.stderr)
+
+
 def study_engines(spec: dict) -> list[str]:
     """The engines a study.json names (single-engine directories have only `engine`)."""
     return list(spec.get("engines") or [spec["engine"]])
@@ -237,7 +269,7 @@ def cmd_status(args) -> int:
     from granbench.study.store import Store
 
     store = Store(_study_dir(args.dir))
-    spec = json.loads((args.dir / "study.json").read_text())
+    spec = _study_json(args.dir)
     n_points = 1
     for values in spec["grid"].values():
         n_points *= len(values)
@@ -249,7 +281,7 @@ def cmd_status(args) -> int:
         try:
             with store.lock():
                 store.reconcile_index()
-        except InputError:  # a run holds the directory; it reconciles when it ends
+        except (InputError, OSError):  # a run holds it, or it is read-only: counts stand
             pass
     for entry in entries.values():
         c = counts.setdefault(entry.engine, {"ok": 0, "failed": 0})
@@ -261,6 +293,7 @@ def cmd_status(args) -> int:
 
     total = {k: sum(c[k] for c in counts.values()) for k in ("ok", "failed")}
     print(line(total, per_engine * len(engines)))
+    _warn_damaged(store)
     if len(counts) > 1:
         width = max(len(e) for e in counts)
         for e, c in counts.items():
@@ -271,7 +304,8 @@ def cmd_status(args) -> int:
 def cmd_report(args) -> int:
     from granbench.study.report import write_report
 
-    print(write_report(_study_dir(args.dir)))
+    _study_json(_study_dir(args.dir))
+    print(write_report(args.dir))
     return 0
 
 
@@ -281,11 +315,16 @@ def cmd_export(args) -> int:
     from granbench.study.store import Store
 
     store = Store(_study_dir(args.dir))
-    spec = json.loads((args.dir / "study.json").read_text())
+    spec = _study_json(args.dir)
     tables = [store.table(kind).assign(kind=kind) for kind in (spec["scene"], "tilt")]
-    table = pd.concat([t for t in tables if len(t)], ignore_index=True)
-    args.csv.parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(args.csv, index=False)
+    tables = [t for t in tables if len(t)]
+    table = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame()
+    try:
+        args.csv.parent.mkdir(parents=True, exist_ok=True)
+        table.to_csv(args.csv, index=False)
+    except OSError as exc:
+        raise InputError("--csv", f"{args.csv}: cannot write ({exc.strerror or exc})") from None
+    _warn_damaged(store)
     print(f"{len(table)} runs -> {args.csv}")
     return 0
 
@@ -293,7 +332,8 @@ def cmd_export(args) -> int:
 def cmd_compare(args) -> int:
     from granbench.study.compare import write_compare
 
-    print(write_compare(_study_dir(args.dir)))
+    _study_json(_study_dir(args.dir))
+    print(write_compare(args.dir))
     return 0
 
 
@@ -319,9 +359,18 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"granbench: error: {exc}", file=sys.stderr)
         return 2
+    except Interrupted as exc:  # the one line a stopped study prints
+        print(exc, file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:  # Ctrl-C outside a study's run loop: nothing was left running
+        print("interrupted", file=sys.stderr)
+        return 130
     except GranbenchError as exc:
         print(f"granbench: {exc}", file=sys.stderr)
         return exc.exit_code
     except BrokenPipeError:  # output piped into `head`: not an error of ours
         sys.stdout = open(os.devnull, "w")
         return 0
+    except OSError as exc:  # the file system failed us (read-only, full, gone): one line
+        print(f"granbench: {exc.filename or '?'}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
