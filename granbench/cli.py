@@ -95,8 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "intervals, agreement flags, wall time (DIR/compare/index.html)")
     cp.add_argument("dir", type=Path)
 
-    bn = sub.add_parser("bench", help="benchmarks: stability | overhead | accuracy | report "
-                        "(see granbench bench -h)", add_help=False)
+    bn = sub.add_parser("bench", help="benchmarks: stability | overhead | accuracy | faults | "
+                        "report (see granbench bench -h)", add_help=False)
     bn.add_argument("args", nargs=argparse.REMAINDER)
 
     ex = sub.add_parser("export", help="a study's runs as one tidy CSV table")

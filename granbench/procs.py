@@ -111,6 +111,8 @@ def wait(proc: subprocess.Popen, timeout_s: float) -> tuple[int | None, bool]:
                 return None, True
             time.sleep(min(pause, left))
             pause = min(pause * 2, 0.05)
+        if _STOP.is_set():  # it may have died of the stop's kill: not an outcome of the run
+            raise Stopped()
         return proc.wait(), False
     finally:
         end(proc)

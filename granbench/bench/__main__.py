@@ -13,6 +13,9 @@ travel swept over their numerics (time step, tilt / loading / drag rate, Young's
 restitution, bed or layer size; --knob: only those) against a converged reference over seeds;
 writes scene_accuracy.csv / .json / .png. Default engine: LIGGGHTS (else the reference DEM);
 the full configuration takes about an hour of one core.
+faults: kill -9, Ctrl-C and SIGTERM at random moments, full / read-only disks, damaged
+records and fuzzed study files against small reference studies (and LIGGGHTS once installed);
+writes faults.json with the counts (engines left running, records lost, tracebacks).
 report: one HTML page (index.html) over every result file in --results (default
 bench/results), with a CSV per table and its PNGs, in --out (default <results>/report).
 --quick is the smallest configuration (seconds per engine; --scene: under a minute).
@@ -42,7 +45,8 @@ DEFAULT_OUT = Path(granbench.__file__).resolve().parent.parent / "bench" / "resu
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python3 -m granbench.bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("command", choices=("stability", "overhead", "accuracy", "report"))
+    ap.add_argument("command", choices=("stability", "overhead", "accuracy", "report",
+                                        "faults"))
     ap.add_argument("--quick", action="store_true", help="smallest configuration")
     ap.add_argument("--engine", action="append", choices=ENGINES,
                     help="engine to run (repeatable; default: every installed one)")
@@ -144,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
                 log(str(path))
             return 0
         args.out = args.out or DEFAULT_OUT
+        if args.command == "faults":
+            return _faults(args, log)
         if args.scene is not None:
             if args.command != "accuracy":
                 raise InputError("--scene", "only with the accuracy command")
@@ -178,6 +184,21 @@ def main(argv: list[str] | None = None) -> int:
     except GranbenchError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
+
+
+def _faults(args: argparse.Namespace, log) -> int:
+    """Exit 0 when nothing was left running, lost or shown as a traceback."""
+    from granbench.bench import faults
+
+    work = args.work or Path(tempfile.mkdtemp(prefix="granbench-faults-"))
+    doc = faults.run_all(work, args.quick, log)
+    log(str(faults.write(args.out, doc)))
+    s = doc["summary"]
+    log(", ".join(f"{k} {v}" for k, v in s.items()))
+    bad = (s["engines_left_running"] or s["records_lost"] or s["fuzz_tracebacks"]
+           or s["fs_tracebacks"] or s["kills_survived"] < s["kills"]
+           or s["interruptions_clean"] < s["interruptions"] or s["fs_cases_ok"] < s["fs_cases"])
+    return 1 if bad else 0
 
 
 def _scene_accuracy(args: argparse.Namespace, size: str, log) -> int:

@@ -87,17 +87,27 @@ class Engine(ABC):
         return shutil.which(self.descriptor.binary)
 
     @abstractmethod
-    def version_of(self, path: str) -> str:
-        """The engine version string, read from the installed engine."""
+    def version_of(self, path: str) -> str | None:
+        """The engine version string, read from the installed engine; None when it cannot be
+        read (the run id includes it: a wrong string would change every id)."""
 
     def find(self) -> Found | None:
+        """None when the engine is missing or its version cannot be read (engine_not_found)."""
         path = self.locate()
         if path is None:
             return None
-        return Found(path, _cached_version(self, path))
+        version = _cached_version(self, path)
+        if version is None:
+            self._unreadable = path
+            return None
+        return Found(path, version)
 
     def missing_message(self) -> str:
         d = self.descriptor
+        bad = getattr(self, "_unreadable", None)
+        if bad is not None and self.locate() == bad:
+            return f"{d.name} at {bad} does not report a version granbench can read; " \
+                   f"reinstall: {d.install}"
         return f"{d.name} not found (looked for {d.binary!r}); install: {d.install}"
 
     # --- render ----------------------------------------------------------------------------
@@ -163,16 +173,15 @@ class Engine(ABC):
         """Tables (SI columns) from what the deck wrote in rundir."""
 
 
-def version_from_command(argv: list[str], timeout_s: float = 20.0) -> str:
-    """First non-empty line a version command prints (either stream, any exit status)."""
+def output_of_command(argv: list[str], timeout_s: float = 20.0) -> str | None:
+    """Everything a version command prints (both streams, any exit status); None when it
+    cannot be run or hangs."""
     try:
-        p = subprocess.run(argv, capture_output=True, text=True, timeout=timeout_s)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return f"unknown ({exc})"
-    for line in (p.stdout + "\n" + p.stderr).splitlines():
-        if line.strip():
-            return line.strip()
-    return "unknown"
+        p = subprocess.run(argv, capture_output=True, text=True, timeout=timeout_s,
+                           stdin=subprocess.DEVNULL, errors="replace")
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return p.stdout + "\n" + p.stderr
 
 
 def write_table(path: Path, table: pd.DataFrame) -> None:
@@ -185,10 +194,10 @@ def write_table(path: Path, table: pd.DataFrame) -> None:
             fh.write(" ".join(repr(float(v)) for v in row) + "\n")
 
 
-_VERSIONS: dict[tuple[str, str, float, int], str] = {}
+_VERSIONS: dict[tuple[str, str, float, int], str | None] = {}
 
 
-def _cached_version(engine: Engine, path: str) -> str:
+def _cached_version(engine: Engine, path: str) -> str | None:
     """version_of(path), asked once per binary: keyed by its path, modification time and size
     (an upgrade changes them). `liggghts -h` alone costs ~0.5 s, paid on every run otherwise."""
     try:

@@ -27,7 +27,7 @@ from typing import Any
 import pandas as pd
 
 from granbench import contact
-from granbench.engines.base import Engine, version_from_command
+from granbench.engines.base import Engine, output_of_command
 from granbench.errors import InputError
 from granbench.parse.liggghts_dump import frame_table, frames_table, read_frames
 from granbench.parse.liggghts_log import read_series, read_thermo
@@ -150,16 +150,24 @@ def _domain(ctx: dict[str, Any]) -> dict[str, Any]:
             "lig_skin": 0.2 * float(ctx["radius"])}
 
 
+def parse_version(text: str) -> str | None:
+    for line in text.splitlines():
+        m = _VERSION.search(line)
+        if m:
+            return m.group(1).strip()
+    return None
+
+
 class Liggghts(Engine):
     name = "liggghts"
     # LIGGGHTS prints 'ERROR: ...' (rank 0) or 'ERROR on proc N: ...' for input errors
     deck_error_patterns = ("ERROR:", "ERROR on proc")
 
-    def version_of(self, path: str) -> str:
-        # prints the version first, then exits 1; -log none: no log.liggghts in the cwd
-        line = version_from_command([path, "-log", "none", "-h"])
-        m = _VERSION.search(line)
-        return m.group(1).strip() if m else line
+    def version_of(self, path: str) -> str | None:
+        """The `LIGGGHTS (Version ...)` line of `liggghts -h` wherever it is in the output: an
+        MPI library may print banners or warnings first. None when there is none."""
+        # -log none: no log.liggghts in the cwd; it exits 1 after the help text
+        return parse_version(output_of_command([path, "-log", "none", "-h"]) or "")
 
     def render(self, case: str, context: dict[str, Any], rundir: Path) -> Path:
         ctx = dict(context)

@@ -113,15 +113,6 @@ def check_grid(path: Path, fixed: dict[str, Any], grid: dict[str, Any], repeats:
                n_engines: int) -> None:
     """No key both fixed and swept, no value twice in a list (its runs would share an id and
     the study never finish), and a bounded number of points and runs."""
-    for key, values in grid.items():
-        if key in fixed:
-            raise err(path, f"grid.{key}", "also set in [fixed]; give it in one table only")
-        seen: list[Any] = []
-        for v in values:
-            if any(v == s and type(v) is type(s) or (_num(v) and _num(s) and v == s)
-                   for s in seen):
-                raise err(path, f"grid.{key}", f"value {v!r} is listed twice")
-            seen.append(v)
     n_points = math.prod(len(v) for v in grid.values())
     if n_points > MAX_POINTS:
         raise err(path, "grid", f"{n_points} grid points; allowed: at most {MAX_POINTS} "
@@ -130,7 +121,12 @@ def check_grid(path: Path, fixed: dict[str, Any], grid: dict[str, Any], repeats:
     if n_runs > MAX_RUNS:
         raise err(path, "grid", f"{n_runs} runs (points x repeats x engines); allowed: at "
                   f"most {MAX_RUNS} (split the study)")
-
-
-def _num(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
+    for key, values in grid.items():
+        if key in fixed:
+            raise err(path, f"grid.{key}", "also set in [fixed]; give it in one table only")
+        seen: set[tuple[str, Any]] = set()
+        for v in values:  # scalars by now (check_types): 5 and 5.0 are the same value
+            tag = (type(v).__name__, v) if isinstance(v, bool | str) else ("number", float(v))
+            if tag in seen:
+                raise err(path, f"grid.{key}", f"value {v!r} is listed twice")
+            seen.add(tag)
