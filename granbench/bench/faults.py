@@ -154,9 +154,21 @@ def liggghts_orphans(work: Path, log) -> dict[str, Any]:
                                                                  for r in rows), "rows": rows}
 
 
+def warm_cache(work: Path, log) -> float:
+    """Prepare the two packings' beds once, so that the kills land in slider runs (seconds)
+    rather than always in a bed preparation that is then started again."""
+    t0 = time.perf_counter()
+    study = h.write_study(work / "warm.toml", deltas="[3.0]")
+    done = h.run(["run", str(study), "--out", str(work / "warm"), "--workers", "2"],
+                 h.env(work / "cache"))
+    log(f"beds prepared in {done.wall_s:.0f} s (exit {done.code})")
+    return time.perf_counter() - t0
+
+
 def run_all(work: Path, quick: bool, log, seed: int = 16) -> dict[str, Any]:
     t0 = time.perf_counter()
     doc: dict[str, Any] = {"configuration": "quick" if quick else "full"}
+    doc["warm_s"] = warm_cache(work, log)
     doc["kills"] = kills(work, 6 if quick else 22, seed, log)
     doc["signals"] = signals(work, 1 if quick else 3, seed, log)
     doc["file_system"] = fsfaults.run(work, Path(doc["kills"]["last_study"]),

@@ -43,9 +43,9 @@ p_star = [0.2, 5.0]
 LISTED: list[tuple[str, str, str]] = [
     ("non-utf8", 'name = "fuzz"', 'name = "fu\xffzz"'),
     ("array-of-study", "[study]", "[[study]]"),
-    ("study-is-number", "", "study = 5\n"),
+    ("study-is-number", "[study]", "study = 5\n[x]"),
     ("quoted-number", "young_pa = 5.0e6", 'young_pa = "5e6"'),
-    ("quoted-bool", "", '\n[fixed]\nglued = "yes"\n'),
+    ("quoted-bool", "max_time_s = 0.3", 'max_time_s = 0.3\nglued = "yes"'),
     ("name-number", 'name = "fuzz"', "name = 5"),
     ("name-dollar", 'name = "fuzz"', 'name = "a $x$ study"'),
     ("out-number", 'out = "OUT"', "out = -1"),

@@ -88,8 +88,14 @@ class LocalPool(Pool):
         that finished meanwhile are."""
         if not tasks:
             return
+
+        def guarded(task):  # a thread freed by a stop must not start the next run
+            if procs.stopping():
+                raise procs.Stopped()
+            return fn(task)
+
         with ThreadPoolExecutor(max_workers=self.limit) as pool:
-            futures = {pool.submit(fn, t): t for t in tasks}
+            futures = {pool.submit(guarded, t): t for t in tasks}
             try:
                 while futures:
                     if procs.stopping():

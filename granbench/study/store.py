@@ -7,11 +7,12 @@ records as one table per kind plus provenance; it is rebuilt from the records, a
 temporary file and a rename, so it is always readable.
 
 `index.tsv` lets `granbench status` count 10^5 runs without reading 10^5 JSON files: one line
-`id kind engine status inode` is appended after each record is renamed into place. The records
+`id kind engine status inode size` is appended after each record is renamed into place. The records
 stay the truth; the index is only a cache of them, checked against a directory listing: a
-record whose inode has no matching line (killed between the rename and the append, or a retried
-run) is read from its JSON, and a line whose record is gone counts for nothing. `granbench run`
-rewrites the index from the records whenever the two disagree.
+record whose inode or size has no matching line (killed between the rename and the append, a
+retried run, or a record damaged in place) is read from its JSON, and a line whose record is
+gone counts for nothing. `granbench run` rewrites the index from the records whenever the two
+disagree.
 
 Every file is written through a temporary file that is fsynced before the rename (and the
 directory after it), so that a power cut cannot leave a renamed but empty record. A record that
@@ -102,10 +103,11 @@ class Entry(NamedTuple):
     engine: str
     status: str
     inode: str  # of the record file, as the directory listing gives it
+    size: str = ""  # bytes of the record file ("" in indexes written before it was kept)
 
 
 def _line(rid: str, e: Entry) -> str:
-    return f"{rid}\t{e.kind}\t{e.engine}\t{e.status}\t{e.inode}\n"
+    return f"{rid}\t{e.kind}\t{e.engine}\t{e.status}\t{e.inode}\t{e.size}\n"
 
 
 class Store:
@@ -155,9 +157,10 @@ class Store:
         self.records_dir.mkdir(parents=True, exist_ok=True)
         record = {**record, "granbench_version": __version__}
         final = self.records_dir / f"{record['id']}.json"
-        inode = str(atomic_write(final, json.dumps(record, indent=1, default=str).encode()))
+        data = json.dumps(record, indent=1, default=str).encode()
+        inode = str(atomic_write(final, data))
         self._append(_line(record["id"], Entry(record["kind"], record["engine"],
-                                               record["status"], inode)))
+                                               record["status"], inode, str(len(data)))))
 
     def _append(self, text: str) -> None:
         # one write() on an O_APPEND file: a line is either whole or absent
@@ -180,7 +183,7 @@ class Store:
         lines.pop()  # the part after the last newline: empty, or a line never finished
         for line in lines:
             rid, *rest = line.split("\t")
-            if len(rest) == 4 and rest[3].isdigit():
+            if len(rest) in (4, 5) and rest[3].isdigit():
                 entries[rid] = Entry._make(rest)
         return entries, len(lines)
 
@@ -195,12 +198,16 @@ class Store:
                     if not de.name.endswith(".json"):
                         continue
                     rid, inode = de.name[:-5], str(de.inode())
+                    try:
+                        size = str(de.stat().st_size)
+                    except FileNotFoundError:
+                        continue
                     e = indexed.get(rid)
-                    if e is None or e.inode != inode or de.stat().st_size == 0:
+                    if e is None or e.inode != inode or e.size != size:
                         r = self._load(Path(de.path))
                         if r is None:  # removed since the listing, or damaged
                             continue
-                        e = Entry(r["kind"], r["engine"], r["status"], inode)
+                        e = Entry(r["kind"], r["engine"], r["status"], inode, size)
                     out[rid] = e
         return out, out != indexed or n_lines != len(indexed)
 
