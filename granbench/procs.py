@@ -34,6 +34,7 @@ from granbench.errors import GranbenchError
 
 PR_SET_PDEATHSIG = 1
 ATTEMPT_DIRS = 8  # a run directory and its alternates while earlier attempts are alive
+LOCK_NAME = ".granbench-lock"
 
 _LIVE: dict[int, subprocess.Popen] = {}  # process group id -> its leader
 _LIVE_LOCK = threading.Lock()
@@ -110,7 +111,7 @@ def wait(proc: subprocess.Popen, timeout_s: float) -> tuple[int | None, bool]:
             if left <= 0:
                 return None, True
             time.sleep(min(pause, left))
-            pause = min(pause * 2, 0.05)
+            pause = min(pause * 2, 0.02)
         if _STOP.is_set():  # it may have died of the stop's kill: not an outcome of the run
             raise Stopped()
         return proc.wait(), False
@@ -183,14 +184,14 @@ def stop_on_signals() -> Iterator[list[int]]:
 
 @contextlib.contextmanager
 def claim_dir(base: Path) -> Iterator[Path]:
-    """A run directory no live process uses: `base`, else base.2, base.3, ... Each has a
-    lock file beside it, held by this thread and inherited by every engine it starts, so
-    the lock lasts as long as the last process of the attempt. A claimed directory left by
-    a dead attempt is emptied first."""
-    base.parent.mkdir(parents=True, exist_ok=True)
+    """A run directory no live process uses: `base`, else base.2, base.3, ... Each holds a
+    lock file, held by this thread and inherited by every engine it starts, so the lock
+    lasts as long as the last process of the attempt. A claimed directory left by a dead
+    attempt is emptied first (all but its lock file)."""
     for n in range(1, ATTEMPT_DIRS + 1):
         d = base if n == 1 else base.with_name(f"{base.name}.{n}")
-        fd = os.open(d.with_name(d.name + ".lock"), os.O_RDWR | os.O_CREAT, 0o644)
+        d.mkdir(parents=True, exist_ok=True)
+        fd = os.open(d / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
@@ -199,9 +200,13 @@ def claim_dir(base: Path) -> Iterator[Path]:
                 continue  # an earlier attempt's engine is still alive there
             raise
         try:
-            if d.exists():
-                shutil.rmtree(d)
-            d.mkdir()
+            for entry in d.iterdir():
+                if entry.name == LOCK_NAME:
+                    continue
+                if entry.is_dir() and not entry.is_symlink():
+                    shutil.rmtree(entry)
+                else:
+                    entry.unlink()
             held = getattr(_HELD, "fds", [])
             _HELD.fds = [*held, fd]
             try:

@@ -167,12 +167,17 @@ def _theta(store: Store, task: Task, log: Callable[[str], None]) -> float | None
 
 def _writable_dir(path: Path, field: str, hint: str = "") -> None:
     """Refuse, before anything runs, a directory that cannot be created or written (a file,
-    under a file, read-only): one line naming the path and the cause."""
+    under a file, read-only): one line naming the path and the cause. Creates nothing: the
+    probe goes into the directory or its nearest existing ancestor."""
     if path.exists() and not path.is_dir():
         raise InputError(field, f"{path} is a file, not a directory" + hint)
-    probe = path / f".granbench-probe{os.getpid()}"
+    base = path
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise InputError(field, f"{path}: cannot create it, {base} is a file" + hint)
+    probe = base / f".granbench-probe{os.getpid()}"
     try:
-        path.mkdir(parents=True, exist_ok=True)
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as exc:
