@@ -32,7 +32,8 @@ LINE = re.compile(r"interrupted: (\d+) done, (\d+) pending; run again to resume"
 N_RUNS = 12  # 3 x 2 grid points x 2 packings
 
 
-def kills(work: Path, n: int, seed: int, log, max_delay_s: float = 9.0) -> dict[str, Any]:
+def kills(work: Path, n: int, seed: int, log, max_delay_s: float = 30.0
+          ) -> dict[str, Any]:
     rng = random.Random(seed)
     cache = work / "cache"
     study = h.write_study(work / "kills.toml")
@@ -55,7 +56,9 @@ def kills(work: Path, n: int, seed: int, log, max_delay_s: float = 9.0) -> dict[
         os.kill(p.pid, signal.SIGKILL)  # granbench alone, as `kill -9 PID` does
         p.communicate()
         res["kills"] += 1
-        time.sleep(0.3)
+        # "left running": still alive 5 s after granbench died (a loaded machine takes a
+        # moment to tear a killed process down)
+        h.wait_for(lambda o=out: not h.engines_under(o), 5.0)
         left = h.engines_under(out)
         h.kill_all(left)
         after = h.snapshot(out / "records")
@@ -100,7 +103,7 @@ def signals(work: Path, per_signal: int, seed: int, log) -> dict[str, Any]:
         t0 = time.perf_counter()
         stdout, stderr = p.communicate(timeout=120)
         stop_s = time.perf_counter() - t0
-        time.sleep(0.3)
+        h.wait_for(lambda o=out: not h.engines_under(o), 5.0)
         left = h.engines_under(out)
         h.kill_all(left)
         after = h.snapshot(out / "records")
