@@ -30,7 +30,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,6 +40,7 @@ from granbench.errors import InputError
 from granbench.params import fields_of, with_overrides
 from granbench.scenes.bed import BedParams
 from granbench.scenes.tilt import TiltParams
+from granbench.study import checks
 from granbench.study.sampling import Design
 
 STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out", "nprocs",
@@ -222,12 +222,8 @@ def _design(path: Path, head: dict[str, Any], scene: str, grid: dict[str, list[A
 def load(path: Path, engine: str | None = None, out: str | None = None,
          nprocs: int | None = None) -> Study:
     """`engine`, `out`, `nprocs`: the command line's overrides of the file's values."""
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError as exc:
-        raise InputError("STUDY", f"no such file {str(path)!r}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path.name}", f"not valid TOML: {exc}") from exc
+    doc = checks.read_doc(path)
+    checks.check_tables(path, doc)
     extra = set(doc) - {"study", "fixed", "grid", "tilt"}
     if extra:
         raise _err(path, sorted(extra)[0], "unknown table; allowed: study, fixed, grid, tilt")
@@ -236,6 +232,7 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
         if key not in STUDY_KEYS:
             raise _err(path, f"study.{key}", "unknown key; allowed: "
                        + ", ".join(sorted(STUDY_KEYS)))
+    checks.check_head(path, head)
     scene = head.get("scene", "slider")
     if scene not in SWEEPABLE_SCENES:
         raise _err(path, "study.scene", f"{scene!r} is not allowed; one of "
@@ -262,6 +259,10 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
             raise _err(path, f"grid.{key}", "expected a non-empty list of values")
+    checks.check_types(path, "fixed", fixed, known)
+    checks.check_types(path, "grid", grid, known, listed=True)
+    checks.check_types(path, "tilt", tilt, fields_of(TiltParams))
+    checks.check_grid(path, fixed, grid, repeats, len(selected or engines))
     n_points = math.prod(len(v) for v in grid.values())
     design = _design(path, head, scene, grid, repeats, n_points)
     study = Study(str(path), head.get("name", path.stem), scene, engines, repeats, theta_a,

@@ -7,11 +7,17 @@ records as one table per kind plus provenance; it is rebuilt from the records, a
 temporary file and a rename, so it is always readable.
 
 `index.tsv` lets `granbench status` count 10^5 runs without reading 10^5 JSON files: one line
-`id kind engine status inode` is appended after each record is renamed into place. The records
+`id kind engine status inode size` is appended after each record is renamed into place. The records
 stay the truth; the index is only a cache of them, checked against a directory listing: a
-record whose inode has no matching line (killed between the rename and the append, or a retried
-run) is read from its JSON, and a line whose record is gone counts for nothing. `granbench run`
-rewrites the index from the records whenever the two disagree.
+record whose inode or size has no matching line (killed between the rename and the append, a
+retried run, or a record damaged in place) is read from its JSON, and a line whose record is
+gone counts for nothing. `granbench run` rewrites the index from the records whenever the two
+disagree.
+
+Every file is written through a temporary file that is fsynced before the rename (and the
+directory after it), so that a power cut cannot leave a renamed but empty record. A record that
+is damaged all the same (0 bytes, torn, not a record) is never fatal: `granbench run` moves it
+to records/quarantine/ and runs it again; `status`, `report` and `export` pass over it.
 
 A run id is a hash of the engine, its version and the fully resolved parameters.
 
@@ -23,11 +29,14 @@ wins over a packed one.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import gzip
 import hashlib
 import json
 import os
+import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -41,6 +50,51 @@ if TYPE_CHECKING:  # pandas and h5py are imported where used: `status` must star
 
 INDEX = "index.tsv"
 PACKED = "records.jsonl.gz"
+QUARANTINE = "quarantine"
+RECORD_KEYS = ("id", "kind", "engine", "status")
+
+
+def atomic_write(path: Path, data: bytes) -> int:
+    """Write `data` to `path` via a fsynced temporary file and a rename; returns the inode.
+    The temporary file is removed when the write fails (e.g. the disk is full)."""
+    tmp = path.with_name(f"{path.name}.tmp{os.getpid()}-{threading.get_ident()}")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+            inode = os.fstat(fh.fileno()).st_ino
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    _fsync_dir(path.parent)
+    return inode
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # some file systems cannot fsync a directory: the rename still stands
+        pass
+    finally:
+        os.close(fd)
+
+
+def parse_record(text: str) -> dict[str, Any] | None:
+    """The record in `text`, or None when it is damaged (empty, torn, not a record)."""
+    try:
+        r = json.loads(text)
+    except ValueError:
+        return None
+    if not isinstance(r, dict) or not all(isinstance(r.get(k), str) for k in RECORD_KEYS):
+        return None
+    return r
 
 
 def run_id(kind: str, engine: str, version: str, params: dict[str, Any]) -> str:
@@ -56,17 +110,25 @@ class Entry(NamedTuple):
     engine: str
     status: str
     inode: str  # of the record file, as the directory listing gives it
+    size: str = ""  # bytes of the record file ("" in indexes written before it was kept)
 
 
 def _line(rid: str, e: Entry) -> str:
-    return f"{rid}\t{e.kind}\t{e.engine}\t{e.status}\t{e.inode}\n"
+    return f"{rid}\t{e.kind}\t{e.engine}\t{e.status}\t{e.inode}\t{e.size}\n"
 
 
 class Store:
-    def __init__(self, root: Path):
+    def has(self, rid: str) -> bool:
+        return (self.records_dir / f"{rid}.json").exists() or rid in self.packed()
+
+    def __init__(self, root: Path, repair: bool = False):
+        """`repair`: move damaged records to records/quarantine/ (with the lock held, as
+        `granbench run` does); otherwise they are only passed over."""
         self.root = Path(root)
         self.records_dir = self.root / "records"
         self.index_path = self.root / INDEX
+        self.repair = repair
+        self.damaged: list[Path] = []  # damaged records met (and quarantined when repairing)
         self.packed_path = self.root / PACKED
         self._packed: dict[str, dict[str, Any]] | None = None
 
@@ -77,51 +139,69 @@ class Store:
             if self.packed_path.exists():
                 with gzip.open(self.packed_path, "rt") as fh:
                     for line in fh:
-                        if line.strip():
-                            r = json.loads(line)
+                        r = parse_record(line) if line.strip() else None
+                        if r is not None:
                             self._packed[r["id"]] = r
         return self._packed
 
-    def has(self, rid: str) -> bool:
-        return (self.records_dir / f"{rid}.json").exists() or rid in self.packed()
-
-    def get(self, rid: str) -> dict[str, Any] | None:
-        try:
-            return json.loads((self.records_dir / f"{rid}.json").read_text())
-        except FileNotFoundError:
-            return self.packed().get(rid)
-
     def pack(self) -> tuple[Path, int]:
-        """Fold the loose records into records.jsonl.gz (sorted by id, written through a
-        temporary file and a rename) and remove them and the index: the compact form a study
-        commits. Returns the path and the number of records it holds."""
+        """Fold the loose records into records.jsonl.gz (sorted by id, written atomically) and
+        remove them and the index: the compact form a study commits. Returns the path and the
+        number of records it holds."""
         merged = dict(self.packed())
         loose = sorted(self.records_dir.glob("*.json")) if self.records_dir.is_dir() else []
         for path in loose:
-            r = json.loads(path.read_text())
-            merged[r["id"]] = r
-        tmp = self.packed_path.with_suffix(f".tmp{os.getpid()}")
-        with gzip.open(tmp, "wt") as fh:
-            for rid in sorted(merged):
-                fh.write(json.dumps(merged[rid], sort_keys=True, default=str) + "\n")
-        os.replace(tmp, self.packed_path)
+            r = self._load(path)
+            if r is not None:
+                merged[r["id"]] = r
+        text = "".join(json.dumps(merged[rid], sort_keys=True, default=str) + "\n"
+                       for rid in sorted(merged))
+        atomic_write(self.packed_path, gzip.compress(text.encode(), mtime=0))
         for path in loose:
             path.unlink()
         self.index_path.unlink(missing_ok=True)
         self._packed = merged
         return self.packed_path, len(merged)
 
+    def _load(self, path: Path) -> dict[str, Any] | None:
+        """The record at path; None when absent or damaged."""
+        try:
+            text = path.read_text(errors="replace")
+        except FileNotFoundError:
+            return None
+        r = parse_record(text)
+        if r is None:
+            self._damaged(path)
+        return r
+
+    def _damaged(self, path: Path) -> None:
+        if path in self.damaged:
+            return
+        self.damaged.append(path)
+        if not self.repair:
+            return
+        qdir = self.records_dir / QUARANTINE
+        qdir.mkdir(exist_ok=True)
+        os.replace(path, qdir / f"{path.name}.{time.strftime('%Y%m%dT%H%M%S')}")
+
+    def get(self, rid: str) -> dict[str, Any] | None:
+        r = self._load(self.records_dir / f"{rid}.json")
+        return r if r is not None else self.packed().get(rid)
+
+    def write_text(self, name: str, text: str) -> Path:
+        """A file of the study directory (e.g. study.json), written atomically."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        atomic_write(self.root / name, text.encode())
+        return self.root / name
+
     def put(self, record: dict[str, Any]) -> None:
         self.records_dir.mkdir(parents=True, exist_ok=True)
         record = {**record, "granbench_version": __version__}
         final = self.records_dir / f"{record['id']}.json"
-        tmp = final.with_suffix(f".tmp{os.getpid()}")
-        with open(tmp, "w") as fh:
-            fh.write(json.dumps(record, indent=1, default=str))
-            inode = str(os.fstat(fh.fileno()).st_ino)
-        os.replace(tmp, final)
+        data = json.dumps(record, indent=1, default=str).encode()
+        inode = str(atomic_write(final, data))
         self._append(_line(record["id"], Entry(record["kind"], record["engine"],
-                                               record["status"], inode)))
+                                               record["status"], inode, str(len(data)))))
 
     def _append(self, text: str) -> None:
         # one write() on an O_APPEND file: a line is either whole or absent
@@ -144,7 +224,7 @@ class Store:
         lines.pop()  # the part after the last newline: empty, or a line never finished
         for line in lines:
             rid, *rest = line.split("\t")
-            if len(rest) == 4 and rest[3].isdigit():
+            if len(rest) in (4, 5) and rest[3].isdigit():
                 entries[rid] = Entry._make(rest)
         return entries, len(lines)
 
@@ -159,13 +239,16 @@ class Store:
                     if not de.name.endswith(".json"):
                         continue
                     rid, inode = de.name[:-5], str(de.inode())
+                    try:
+                        size = str(de.stat().st_size)
+                    except FileNotFoundError:
+                        continue
                     e = indexed.get(rid)
-                    if e is None or e.inode != inode:
-                        try:
-                            r = json.loads(Path(de.path).read_text())
-                        except FileNotFoundError:  # removed since the listing
+                    if e is None or e.inode != inode or e.size != size:
+                        r = self._load(Path(de.path))
+                        if r is None:  # removed since the listing, or damaged
                             continue
-                        e = Entry(r["kind"], r["engine"], r["status"], inode)
+                        e = Entry(r["kind"], r["engine"], r["status"], inode, size)
                     out[rid] = e
         loose = dict(out)
         for rid, r in self.packed().items():
@@ -178,10 +261,9 @@ class Store:
         entries, stale = self.entries()
         if not stale:
             return False
-        tmp = self.index_path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text("".join(_line(rid, e) for rid, e in sorted(entries.items())
-                               if e.inode != "packed"))
-        os.replace(tmp, self.index_path)
+        atomic_write(self.index_path,
+                     "".join(_line(rid, e) for rid, e in sorted(entries.items())
+                             if e.inode != "packed").encode())
         return True
 
     def counts(self, engine: str | None = None) -> dict[str, int]:
@@ -197,8 +279,9 @@ class Store:
         out = dict(self.packed())
         if self.records_dir.is_dir():
             for p in sorted(self.records_dir.glob("*.json")):
-                r = json.loads(p.read_text())
-                out[r["id"]] = r
+                r = self._load(p)
+                if r is not None:
+                    out[r["id"]] = r
         return [out[rid] for rid in sorted(out)]
 
     def table(self, kind: str) -> pd.DataFrame:
@@ -219,7 +302,7 @@ class Store:
         import numpy as np
 
         final = self.root / "study.h5"
-        tmp = final.with_suffix(f".tmp{os.getpid()}")
+        tmp = final.with_name(f"study.h5.tmp{os.getpid()}")
         records = self.records()
         with h5py.File(tmp, "w") as h5:
             h5.attrs["granbench_version"] = __version__
@@ -233,8 +316,21 @@ class Store:
                     g.create_dataset(col, data=arr)
             h5.create_dataset("records", data=np.asarray(
                 [json.dumps(r, default=str) for r in records], dtype=h5py.string_dtype()))
+            h5.flush()
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
         os.replace(tmp, final)
+        _fsync_dir(self.root)
         return final
+
+    @contextmanager
+    def repairing(self) -> Iterator[None]:
+        """Quarantine damaged records while this (the lock holder) runs."""
+        self.repair = True
+        try:
+            yield
+        finally:
+            self.repair = False
 
     @contextmanager
     def lock(self) -> Iterator[None]:
