@@ -29,6 +29,8 @@ depth_d = 3.0
 diameter_m = 6.0e-3
 young_pa = 5.0e6
 sigma_star = 9.0
+shallow_ok = true
+l_star = 6.0
 max_time_s = 0.3
 
 [grid]
