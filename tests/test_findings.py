@@ -124,3 +124,15 @@ def _series(xs, t_end, bed=0.0, dt=0.005):
 def test_slider_outcome_classes(xs, t_end, bed, expected):
     p = SliderParams(diameter_m=D)
     assert slider_outcome(_series(xs, t_end, bed), p, 0.0)["outcome"] == expected
+
+
+def test_a_flat_phi_has_no_maximum_to_locate():
+    from granbench.study.findings import findings, lines
+
+    runs = pd.DataFrame([{"status": "ok", "seed": s, "delta_theta_deg": 4.0, "p_star": p,
+                          "outcome": "slid", "track_depth_m": 0.0, "distance_d": 10.0}
+                         for s in range(4) for p in P_GRID])
+    f = findings(runs, 29.0, 30.0, 0.4, D)
+    assert f["p_star_s"][0]["flat"] and not f["window"][0]["bounded"]
+    assert f["rim"][0]["kind"] == "above_grid"
+    assert any("no maximum" in line for line in lines(f))

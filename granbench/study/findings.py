@@ -155,11 +155,15 @@ def findings(runs: pd.DataFrame, theta_a: float, sigma_star: float, mu: float | 
     phi = sliding_probability(runs, keys)
     ps = p_star_s(runs)
     ps_rows = []
+    flat = {dt: bool(g.phi.nunique() == 1) for dt, g in
+            phi.dropna(subset=["phi"]).groupby("delta_theta_deg")}
     for r in ps.itertuples():
         inside = (bool(r.p_star_s_lo <= PAPER["p_star_s"] <= r.p_star_s_hi)
                   if math.isfinite(r.p_star_s_lo) else None)
         ps_rows.append({"delta_theta_deg": r.delta_theta_deg, "p_star_s": r.p_star_s,
                         "lo": r.p_star_s_lo, "hi": r.p_star_s_hi, "at_edge": bool(r.at_edge),
+                        # phi the same at every decided P*: no maximum to locate
+                        "flat": flat.get(r.delta_theta_deg, False),
                         "paper": PAPER["p_star_s"], "paper_inside": inside})
     counts = {c: int(phi[c].sum()) for c in ("n", "undecided", "bed_failed", "failed")}
     return {"theta_a_deg": theta_a, "sigma_star": sigma_star, "level": level,
@@ -228,6 +232,10 @@ def lines(f: dict[str, Any]) -> list[str]:
                    f"(p {w['p_heavy_lower']:.3g}): {'bounded' if w['bounded'] else 'not shown'}")
     out.append("P*_s (paper 0.6):")
     for r in f["p_star_s"]:
+        if r.get("flat"):
+            out.append(f"  dtheta {r['delta_theta_deg']:g}: no maximum (phi the same at every "
+                       "decided P*)")
+            continue
         out.append(f"  dtheta {r['delta_theta_deg']:g}: {_f(r['p_star_s'])} "
                    f"[{_f(r['lo'])}, {_f(r['hi'])}]{' at grid edge' if r['at_edge'] else ''}")
     t = f["track"]
@@ -239,8 +247,11 @@ def lines(f: dict[str, Any]) -> list[str]:
                f"{v['l_star_d']:g} d")
     out.append("rim arrest P* (measured | rim model published, derived with tan theta):")
     for r in f["rim"]:
-        out.append(f"  dtheta {r['delta_theta_deg']:g}: {_f(r['arrest_p_star'])} "
-                   f"[{_f(r['lo'])}, {_f(r['hi'])}] ({r['kind']}) | "
+        meas = (f"{_f(r['arrest_p_star'])} [{_f(r['lo'])}, {_f(r['hi'])}]"
+                if r["kind"] == "crossing" else
+                f"not reached up to P* {_f(r['arrest_p_star'])}" if r["kind"] == "above_grid"
+                else "no sliding to arrest")
+        out.append(f"  dtheta {r['delta_theta_deg']:g}: {meas} | "
                    f"{_f(r.get('rim_published'))}, {_f(r.get('rim_derived'))}")
     a = f.get("amontons")
     if a:
