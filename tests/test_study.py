@@ -142,7 +142,10 @@ def test_resume_after_kill_and_lock(tmp_path):
     export = run_cli(["export", str(out), "--csv", str(tmp_path / "runs.csv")], tmp_path)
     assert export.communicate(timeout=60)[0].strip().startswith("4 runs")
     runs = pd.read_csv(tmp_path / "runs.csv")
-    assert set(runs.outcome) <= {"slid", "stopped"} and set(runs.p_star) == {0.2, 5.0}
+    assert set(runs.outcome) <= {"slid", "stopped", "undecided", "bed_failed"}
+    assert set(runs.p_star) == {0.2, 5.0}
+    phi = pd.read_csv(out / "report" / "phi.csv")  # undecided and failed beds counted apart
+    assert (phi.n + phi.undecided + phi.bed_failed + phi.failed).sum() == 2 * len(phi)
     page = (out / "report" / "index.html").read_text()
     assert "data:image/png;base64," in page and "Sliding probability" in page
     assert (out / "report" / "diagram.png").stat().st_size > 10_000
@@ -217,6 +220,7 @@ def test_multi_engine_study_and_engine_restriction(tmp_path):
     # a small bed so that YADE takes seconds; one packing, one grid point per engine
     study = write(tmp_path, MULTI.replace("repeats = 2", "repeats = 1")
                   .replace("length_d = 12.0", "length_d = 8.0")
+                  .replace("l_star = 6.0", "l_star = 3.0")
                   .replace("width_d = 8.0", "width_d = 6.0")
                   .replace("depth_d = 3.0", "depth_d = 2.0")
                   .replace("max_time_s = 0.3", "max_time_s = 0.15\nrelax_s = 0.02")
