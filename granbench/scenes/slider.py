@@ -193,6 +193,11 @@ def slider_spheres(p: SliderParams) -> pd.DataFrame:
     return pd.DataFrame({"x": x, "y": y, "z": 0.0, "radius": r})
 
 
+def plate_centre(p: Any) -> tuple[float, float]:
+    """Where the plate is laid (x0, y0): a quarter of the box from x = 0, mid-width."""
+    return 0.25 * p.lx, 0.5 * p.ly
+
+
 def plate_start(p: Any, bed: pd.DataFrame, surface_z: float
                 ) -> tuple[pd.DataFrame, float, float, float, float]:
     """The sole spheres, their radius and the plate's start (x0, y0, z0): a quarter of the box
@@ -200,7 +205,7 @@ def plate_start(p: Any, bed: pd.DataFrame, surface_z: float
     SliderParams or any parameters with the same plate fields (the drag scene's)."""
     plate = slider_spheres(p)
     r_s = float(plate.radius.iloc[0])
-    x0, y0 = 0.25 * p.lx, 0.5 * p.ly
+    x0, y0 = plate_centre(p)
     half = p.side_m / 2 + r_s
     under = bed[(abs(bed.x - x0) < half) & (abs(bed.y - y0) < half)]
     top = float((under.z + under.radius).max()) if len(under) else surface_z
@@ -246,7 +251,7 @@ def mark_far_surface(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> pd
     stand in: a heavy plate drags the grains next to it (on 12 x 8 d beds the surface within
     1.5 d of a P* >= 2 plate moved 0.5 d while the plate's far surface stayed below 0.2 d)."""
     d = p.diameter_m
-    x0, y0 = 0.25 * p.lx, 0.5 * p.ly
+    x0, y0 = plate_centre(p)
     lo, hi = x0 - p.side_m / 2 - 2 * d, x0 + p.side_m / 2 + (p.l_star + 2) * d
     rel = np.mod(bed.x.to_numpy() - lo, p.lx)  # periodic: position past the path's back end
     top = (bed.z.to_numpy() > surface_z - d) & ~bed.frozen.to_numpy(bool)

@@ -30,7 +30,6 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 # time ran out while the plate moved (undecided) or whose bed failed by itself says nothing
 # about the slider's stability and is counted apart, never as stopped.
 DECIDED = ("slid", "stopped")
-UNDECIDED = ("undecided", "bed_failed")
 
 
 def decided(table: pd.DataFrame) -> pd.DataFrame:
@@ -60,6 +59,15 @@ def sliding_probability(table: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def flat_rows(phi: pd.DataFrame) -> set[tuple[str, float]]:
+    """(engine, Delta-theta) rows of a sliding_probability table (engine "" when it has no
+    engine column) whose phi is the same at every decided P*: no maximum to locate."""
+    phi = phi.dropna(subset=["phi"])
+    engines = phi.engine if "engine" in phi else pd.Series("", index=phi.index)
+    n = phi.groupby([engines, phi.delta_theta_deg]).phi.nunique()
+    return {key for key, count in n.items() if count == 1}
+
+
 def peak_log_p(x: np.ndarray, phi: np.ndarray) -> tuple[float, bool]:
     """log10 P* of the maximum of phi(x) on a grid x = log10 P* (sorted): the vertex of the
     parabola through the largest value and its two neighbours, kept between them. Ties take the
@@ -80,7 +88,7 @@ def peak_log_p(x: np.ndarray, phi: np.ndarray) -> tuple[float, bool]:
     return float(min(max(xv, x0), x2)), False
 
 
-def _outcome_matrix(g: pd.DataFrame, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def outcome_matrix(g: pd.DataFrame, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per packing (row) and grid P* (column): decided runs and slid runs (0/1 counts)."""
     ok = decided(g)
     seeds = np.sort(ok.seed.unique())
@@ -114,7 +122,7 @@ def p_star_s(table: pd.DataFrame, n_boot: int = 1000, level: float = 0.95,
     for dt, g in table.groupby("delta_theta_deg", sort=True):
         ps = np.sort(g.p_star.astype(float).unique())
         xs = np.log10(ps)
-        n, k = _outcome_matrix(g, ps)
+        n, k = outcome_matrix(g, ps)
         with np.errstate(invalid="ignore", divide="ignore"):
             phi = k.sum(0) / n.sum(0)
         x_s, edge = peak_log_p(xs, phi)

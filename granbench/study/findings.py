@@ -29,7 +29,13 @@ import pandas as pd
 from scipy import stats
 
 from granbench.study import rim
-from granbench.study.analysis import decided, p_star_s, sliding_probability
+from granbench.study.analysis import (
+    decided,
+    flat_rows,
+    outcome_matrix,
+    p_star_s,
+    sliding_probability,
+)
 
 PAPER = {"p_star_s": 0.6, "track_ratio": 0.4, "track_bounds": (0.12, 1.7),
          "glued_friction": 0.40, "theta_a_deg": 29.0, "level": 0.4}
@@ -110,17 +116,11 @@ def rim_arrest(runs: pd.DataFrame, theta_a: float, l_over_d: float, level: float
     for dt, g in dec.groupby("delta_theta_deg", sort=True):
         ps = np.sort(g.p_star.astype(float).unique())
         xs = np.log10(ps)
-        seeds = np.sort(g.seed.unique())
-        n = np.zeros((len(seeds), len(ps)))
-        k = np.zeros_like(n)
-        si = {s: i for i, s in enumerate(seeds)}
-        pi = {float(v): i for i, v in enumerate(ps)}
-        for s, p, out in zip(g.seed, g.p_star, g.outcome, strict=True):
-            n[si[s], pi[float(p)]] += 1
-            k[si[s], pi[float(p)]] += out == "slid"
+        n, k = outcome_matrix(g, ps)  # packings x P*
+        packings = len(n)
         with np.errstate(invalid="ignore", divide="ignore"):
             x, kind = _arrest_log_p(xs, k.sum(0) / n.sum(0), level)
-            w = rng.multinomial(len(seeds), np.full(len(seeds), 1 / len(seeds)), size=n_boot)
+            w = rng.multinomial(packings, np.full(packings, 1 / packings), size=n_boot)
             boot = np.array([_arrest_log_p(xs, f, level)[0] for f in (w @ k) / (w @ n)])
         boot = boot[np.isfinite(boot)]
         theta = theta_a - float(dt)
@@ -155,15 +155,14 @@ def findings(runs: pd.DataFrame, theta_a: float, sigma_star: float, mu: float | 
     phi = sliding_probability(runs, keys)
     ps = p_star_s(runs)
     ps_rows = []
-    flat = {dt: bool(g.phi.nunique() == 1) for dt, g in
-            phi.dropna(subset=["phi"]).groupby("delta_theta_deg")}
+    flat = flat_rows(phi)
     for r in ps.itertuples():
         inside = (bool(r.p_star_s_lo <= PAPER["p_star_s"] <= r.p_star_s_hi)
                   if math.isfinite(r.p_star_s_lo) else None)
         ps_rows.append({"delta_theta_deg": r.delta_theta_deg, "p_star_s": r.p_star_s,
                         "lo": r.p_star_s_lo, "hi": r.p_star_s_hi, "at_edge": bool(r.at_edge),
                         # phi the same at every decided P*: no maximum to locate
-                        "flat": flat.get(r.delta_theta_deg, False),
+                        "flat": ("", r.delta_theta_deg) in flat,
                         "paper": PAPER["p_star_s"], "paper_inside": inside})
     counts = {c: int(phi[c].sum()) for c in ("n", "undecided", "bed_failed", "failed")}
     return {"theta_a_deg": theta_a, "sigma_star": sigma_star, "level": level,
@@ -194,8 +193,8 @@ def from_study(root: Path) -> dict[str, Any]:
     if not len(runs):
         raise InputError("DIR", f"{root}: no slider runs recorded yet")
     tilts = store.table("tilt")
+    ok = tilts[tilts.status == "ok"].theta_a_deg.astype(float) if len(tilts) else pd.Series([])
     if spec.get("theta_a") == "tilt":
-        ok = tilts[tilts.status == "ok"].theta_a_deg.astype(float) if len(tilts) else []
         theta_a = float(np.nanmean(ok)) if len(ok) else math.nan
     else:
         theta_a = float(spec["theta_a"])
@@ -207,7 +206,6 @@ def from_study(root: Path) -> dict[str, Any]:
                    float(fixed.get("diameter_m", defaults.diameter_m)),
                    float(fixed.get("l_star", defaults.l_star)))
     if len(tilts):
-        ok = tilts[tilts.status == "ok"].theta_a_deg.astype(float)
         out["theta_a_spread_deg"] = float(ok.std(ddof=1)) if len(ok) > 1 else math.nan
         out["packings"] = int(len(ok))
     return out

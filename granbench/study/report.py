@@ -21,6 +21,7 @@ from granbench.study import compare, figures
 from granbench.study.analysis import (
     ANT_MASS_REF_MG,
     ANT_P_STAR_REF,
+    flat_rows,
     mu_curve,
     mu_minimum,
     p_star_s,
@@ -83,9 +84,8 @@ def slider_section(spec: dict[str, Any], runs: pd.DataFrame, keys: list[str],
     two_d = {"delta_theta_deg", "p_star"} <= set(keys)
     ps = _by_engine(runs, p_star_s) if two_d else pd.DataFrame()
     if len(ps):  # a phi that is the same at every decided P* has no maximum to mark
-        flat = phi.dropna(subset=["phi"]).groupby(["engine", "delta_theta_deg"]).phi.nunique()
-        is_flat = [flat.get((e, dt), 0) == 1 for e, dt in zip(ps.engine, ps.delta_theta_deg,
-                                                               strict=True)]
+        flat = flat_rows(phi)
+        is_flat = [(e, dt) in flat for e, dt in zip(ps.engine, ps.delta_theta_deg, strict=True)]
         ps.loc[is_flat, ["p_star_s", "p_star_s_lo", "p_star_s_hi"]] = math.nan
     if two_d:
         ps.to_csv(out / "p_star_s.csv", index=False)
