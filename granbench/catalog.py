@@ -14,7 +14,7 @@ import pandas as pd
 
 from granbench.errors import InputError
 from granbench.params import validate, with_overrides
-from granbench.scenes import bed, drag, point_load, slider, tilt
+from granbench.scenes import bed, drag, point_load, point_tilt, slider, tilt
 from granbench.verify import cases, physics
 
 Built = tuple[dict[str, Any], dict[str, pd.DataFrame]]
@@ -59,7 +59,7 @@ def _drag(p: drag.DragParams) -> Built:
                                                     "slider": slider.slider_spheres(p)}
 
 
-def _point_load(p: point_load.PointLoadParams) -> Built:
+def _point_load(p: point_load.LayerParams) -> Built:
     # rendering alone shows the pouring deck; run-scene settles, then loads
     grains = point_load.initial_disks(p)
     return point_load.bed_context(p, grains), {"grains": grains}
@@ -87,6 +87,9 @@ CATALOG: dict[str, Entry] = {e.name: e for e in (
           "drag a slider at imposed velocity on a horizontal bed: mu(P*)"),
     Entry("point-load", "scene", point_load.PointLoadParams, _point_load,
           "2D: an increasing vertical force on 6 surface disks of a tilted layer",
+          deck="point_bed"),
+    Entry("point-tilt", "scene", point_tilt.PointTiltParams, _point_load,
+          "2D: tilt a point-load layer until its surface slope moves (its theta_a)",
           deck="point_bed"),
 )}
 

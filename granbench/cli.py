@@ -109,9 +109,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "| faults | report (see granbench bench -h)", add_help=False)
     bn.add_argument("args", nargs=argparse.REMAINDER)
 
-    fd = sub.add_parser("findings", help="the paper's claims about the stability diagram as "
-                        "statistics with intervals (a slider study)")
+    fd = sub.add_parser("findings", help="the paper's claims as statistics with intervals "
+                        "(slider: the stability diagram; drag: mu(P*); point-load: the "
+                        "threshold against Delta-theta)")
     fd.add_argument("dir", type=Path)
+    fd.add_argument("--slower", type=Path, metavar="DIR",
+                    help="drag: the same study at a lower speed (the quasi-static check)")
     fd.add_argument("--json", type=Path, help="also write them as JSON")
 
     pk = sub.add_parser("pack", help="fold a study's records into DIR/records.jsonl.gz (the "
@@ -406,10 +409,25 @@ def cmd_export(args) -> int:
 
 
 def cmd_findings(args) -> int:
+    from granbench.study import friction
     from granbench.study.findings import from_study, lines
 
-    f = from_study(_study_dir(args.dir))
-    print("\n".join(lines(f)))
+    root = _study_dir(args.dir)
+    scene = _study_json(root).get("scene")
+    if scene in ("point-load", "point_load") and args.slower is None:
+        from granbench.study import threshold
+
+        f = threshold.from_study(root)
+        print("\n".join(threshold.point_lines(f)))
+    elif scene == "drag":
+        slower = None if args.slower is None else _study_dir(args.slower)
+        f = friction.from_study(root, slower)
+        print("\n".join(friction.drag_lines(f)))
+    else:
+        if args.slower is not None:
+            raise InputError("--slower", "is for drag studies only")
+        f = from_study(root)
+        print("\n".join(lines(f)))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(f, indent=1, default=float))

@@ -9,8 +9,6 @@ import pytest
 
 from granbench.study.analysis import (
     ant_mass_mg,
-    mu_curve,
-    mu_minimum,
     p_star_s,
     peak_log_p,
     threshold_curve,
@@ -96,21 +94,6 @@ def test_threshold_curve_over_packings():
     assert c.p_star_std[2.0] == pytest.approx(math.sqrt(0.02))
     assert (c.ok[2.0], c.destabilized[2.0], c.failed[6.0]) == (3, 2, 1)
     assert c.p_star_mean[6.0] == 3.0 and c.p_star_std[6.0] == 0.0
-
-
-def test_mu_curve_minimum_and_tolerance_of_missing_columns():
-    p = np.logspace(-1, 1, 7)
-    mu_true = 0.3 + 0.1 * (np.log10(p) - math.log10(0.6)) ** 2
-    table = pd.DataFrame([{"status": "ok", "seed": s, "p_star": pi, "mu": m + 0.002 * s,
-                           "mu_std": 0.01}
-                          for s in range(3) for pi, m in zip(p, mu_true, strict=True)])
-    c = mu_curve(table)
-    assert len(c) == 7 and c.mu_spread.iloc[0] == pytest.approx(0.002)
-    p_min, mu_min = mu_minimum(c)
-    assert p_min == pytest.approx(0.6, rel=0.05) and mu_min == pytest.approx(0.302, abs=0.01)
-    one = mu_curve(table[table.seed == 0])  # one packing: the run's own fluctuation
-    assert one.mu_spread.eq(0.01).all()
-    assert mu_curve(table.drop(columns=["mu"])).empty
 
 
 def test_ant_mass_scale_is_cubic_through_the_papers_point():

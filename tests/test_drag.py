@@ -36,7 +36,7 @@ from granbench.scenes.run import bed_key, cache_dir, run_scene
 ENGINES = {"reference": reference.ENGINE, "liggghts": liggghts.ENGINE, "yade": yade.ENGINE}
 SMALL = dict(length_d=8.0, width_d=6.0, depth_d=3.0, diameter_m=6e-3, young_pa=5e6,
              sigma_star=9.0, p_star=0.6, speed_sqrt_gd=0.2, transient_d=0.5, measure_d=3.0,
-             max_time_s=1.5)
+             max_time_s=1.5, n_windows=3, lap_ok=True)
 LIGGGHTS_SEEDS = (0, 1, 2)
 TIMEOUT_S = 300.0
 
@@ -60,8 +60,11 @@ def engine_param(name: str) -> Any:
     ({"sigma_star": "40", "length_d": "12", "width_d": "8"}, "sigma_star", "[4, 16]"),
     ({"measure_d": "0"}, "measure_d", "[0.01, 10000]"),
     ({"n_windows": "1"}, "n_windows", "[2, 1000]"),
-    ({"speed_sqrt_gd": "0.001", "max_time_s": "10"}, "max_time_s", "allowed: [59.9, 1e4] s"),
-    ({"lateral": "walls", "measure_d": "20"}, "measure_d", "<= 18.76 d"),
+    ({"speed_sqrt_gd": "0.001", "max_time_s": "10", "transient_d": "1", "measure_d": "3"},
+     "max_time_s", "allowed: [59.9, 1e4] s"),
+    ({"lateral": "walls", "measure_d": "20", "length_d": "30"}, "measure_d", "<= 18.76 d"),
+    ({"measure_d": "40"}, "measure_d", "<= 32.52 d"),
+    ({"steady_drift_mu": "-1"}, "steady_drift_mu", "[0, 10]"),
     ({"p_star": "-1"}, "p_star", "(0.001, 1000]"),
 ])
 def test_bad_input_is_one_line_naming_the_field(overrides: dict[str, str], field: str,

@@ -112,7 +112,11 @@ def _engine_thresholds(name, tmp_path):
         rest = r.summary["relax_s"]
         assert p.relax_s - 1e-3 <= rest <= p.max_relax_s + 1e-3, r.summary
         assert r.summary["relaxed"] or rest > p.max_relax_s - 1e-3, r.summary
-        assert r.tables["series"].time.iloc[0] == pytest.approx(-rest)
+        # the approach (gravity turned from 0 at approach_rate_deg_s) comes before the rest
+        assert r.summary["approach_s"] == pytest.approx(
+            (p.theta_a_deg - dth) / p.approach_rate_deg_s, abs=p.dt)
+        assert r.tables["series"].time.iloc[0] == pytest.approx(
+            -(rest + r.summary["approach_s"]))
         out[dth] = r.summary["p_star"]
     return out
 
@@ -202,7 +206,7 @@ def test_disks_roll_with_a_disk_inertia(tmp_path, name):
     rest = round(0.05 / p.dt)
     ctx.update(theta_deg=10.0, relax_steps=rest, relax_min_steps=rest, ke_relaxed=-1.0,
                relax_check_every=rest, steps=10, sample_every=10, check_every=10,
-               force_rate=0.0)
+               force_rate=0.0, approach_steps=0)  # gravity turned at once
     run, tables = run_case(get_engine(name), "point_load", ctx, tmp_path, timeout_s=120,
                            inputs={"grains": grains})
     assert run.ok, run.message + "\n" + run.log_tail

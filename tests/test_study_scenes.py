@@ -76,6 +76,8 @@ def test_drag_study_reports_mu_of_p_star(tmp_path: Path, monkeypatch, capsys) ->
         transient_d = 0.5
         measure_d = 3.0
         max_time_s = 1.5
+        n_windows = 3
+        lap_ok = true
         [grid]
         p_star = [0.6, 3.0]
         """, capsys)

@@ -114,7 +114,7 @@ POINT_KNOBS = (
 # travel (capped at l*) has a large spread between packings.
 DRAG_BASE = dict(length_d=8.0, width_d=6.0, depth_d=3.0, diameter_m=6e-3, young_pa=5e6,
                  sigma_star=9.0, p_star=0.6, speed_sqrt_gd=0.2, transient_d=0.5, measure_d=3.0,
-                 max_time_s=1.5)
+                 max_time_s=1.5, n_windows=3, lap_ok=True)
 SLIDER_BASE = dict(length_d=12.0, width_d=8.0, depth_d=3.0, diameter_m=6e-3, young_pa=5e6,
                    sigma_star=9.0, max_time_s=0.5, theta_a_deg=30.0, shallow_ok=True,
                    l_star=6.0)

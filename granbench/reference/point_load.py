@@ -91,10 +91,13 @@ def _index(ids: list, n: int, key: str) -> np.ndarray:
 def run_load(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd.DataFrame]]:
     """Gravity at theta at once; relax relax_steps; then F(t) = force_rate t on each loaded
     grain along the tilted gravity; sample (time, load, slope_deg, ke); stop once the fitted
-    slope moved more than criterion_deg from its value at t = 0."""
+    slope moved more than criterion_deg from its value at t = 0. With tilt_rate_deg_s > 0,
+    gravity also turns at that rate from t = 0 (the layer's own tilt)."""
     cases.require(ctx, LOAD_REQUIRED)
     g_vec = _gravity(ctx, float(ctx["theta_deg"]))
     sim, _ = _build(ctx, deck_dir, g_vec)
+    if int(ctx.get("approach_steps", 0)) > 0:
+        sim.gravity = _gravity(ctx, float(ctx.get("theta_start_deg", 0.0)))
     p = sim.p
     load = _index(ctx["load_ids"], p.n, "load_ids")
     fit = _index(ctx["fit_ids"], p.n, "fit_ids")
@@ -117,6 +120,16 @@ def run_load(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd
         return math.degrees(math.atan(float(np.dot(xc, z - z.mean()) / np.dot(xc, xc))))
 
     tilted = (slope(), translational_ke(sim))  # the slope when gravity turned
+    approach = int(ctx.get("approach_steps", 0))
+    if approach > 0:  # gravity turns from theta_start_deg to theta_deg over approach steps
+        theta, start = float(ctx["theta_deg"]), float(ctx.get("theta_start_deg", 0.0))
+        sim.gravity = lambda t: _gravity(ctx, start + (theta - start) * min(t / (approach * dt),
+                                                                             1.0))
+        for k in range(1, approach + 1):
+            reason = _advance(sim, every)
+            if reason:
+                return Outcome("unstable", f"during the approach: {reason}", k), {}
+        sim.gravity = g_vec
     s = 0
     for s in range(1, relax + 1):
         reason = _advance(sim, every)
@@ -125,7 +138,13 @@ def run_load(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd
         if s >= min_relax and s % relax_every == 0 and translational_ke(sim) < ke_relaxed:
             break
     s0 = slope()
-    rows = ([(-s * dt, 0.0, *tilted)] if s else []) + [(0.0, 0.0, s0, translational_ke(sim))]
+    before = s + approach
+    rows = (([(-before * dt, 0.0, *tilted)] if before else [])
+            + [(0.0, 0.0, s0, translational_ke(sim))])
+    tilt_rate = float(ctx.get("tilt_rate_deg_s", 0.0))
+    if tilt_rate > 0.0:  # the layer's own tilt: gravity turns at tilt_rate from t = 0
+        t_start, theta = sim.time, float(ctx["theta_deg"])
+        sim.gravity = lambda t: _gravity(ctx, theta + tilt_rate * max(t - t_start, 0.0))
     outcome = Outcome("ok", "", steps)
     for s in range(1, steps + 1):
         # the force at the step's end time, as LIGGGHTS' addforce evaluates it there

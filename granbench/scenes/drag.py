@@ -17,12 +17,25 @@ plate's track over the window (dz/dx of its centre between the window's ends): t
 work minus the potential energy it gave the plate, per M g and distance. On a bed a few grains
 deep the plate rides bumps of ~0.1 d over a few d, which moves mu by +-0.1 (measured).
 
+Steady state: the measured travel is cut into `n_windows` equal windows; a straight line
+through their means (scipy's linregress) gives the drift of mu over the measured travel. A run
+whose drift exceeds `steady_drift_mu` with p < 0.05, or that ran out of time before the full
+travel, is `undecided` (outcome), not a number: mu_curve counts `steady` runs only. The summary
+also keeps `mu_profile` (the mean drive ratio over each d of travel from the drag start,
+transient included) and `sink_profile_d` (the plate's height change over the same d), so that
+the transient can be measured, and mu re-windowed, from the committed records.
+
+One lap: on a periodic bed the plate reaches the grains it ploughed once it travelled
+L - sqrt(Sigma*) d; the travel is refused beyond L - sqrt(Sigma*) - 2 d unless `lap_ok`.
+
 How quasi-static: the summary gives V / sqrt(g d) and the inertial number of the layer the
 plate shears, I = (V / d) d / sqrt(P / rho) = (V / sqrt(g d)) / sqrt(P*) (shear rate V / d:
 the sheared layer is about one grain thick). I < 1e-3 is quasi-static; the paper's 0.5 mm/s on
 d = 2.2 mm beads is V / sqrt(g d) = 3.4e-3, I = 1e-3 .. 1e-2 for P* = 10 .. 0.1. The default
-0.05 (I = 0.065 at P* = 0.6) is a compromise: at the default size a LIGGGHTS run is 155k steps
-(~20 min on 2 shared cores); it is not quasi-static, and mu may carry a rate term.
+0.05 (I = 0.065 at P* = 0.6) is a compromise: at the default size (40 x 12 x 6 d with a 6 d
+bed, 32.5 d of travel) a LIGGGHTS run is about 590k steps; it is not quasi-static, and mu may
+carry a rate term: `granbench findings DIR --slower DIR2` tests whether halving the speed moves
+mu by more than its interval.
 """
 
 from __future__ import annotations
@@ -34,6 +47,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 
 from granbench import contact
 from granbench.errors import InputError
@@ -61,8 +75,8 @@ def _slider_field(name: str) -> Any:
 
 @dataclass(frozen=True)
 class DragParams(BedParams, PlateSize):
-    # the slider scene's box: a Sigma* = 30 plate (5.5 d wide) must fit with room to travel
-    length_d: float = param(30.0, "box length L/d (drag direction, x)", lo=4.0, hi=2000.0)
+    # a Sigma* = 30 plate (5.5 d wide) dragged 33 d within one lap of a periodic bed
+    length_d: float = param(40.0, "box length L/d (drag direction, x)", lo=4.0, hi=2000.0)
     width_d: float = param(12.0, "box width W/d (y)", lo=4.0, hi=2000.0)
     # the plate is the slider scene's: same fields, same defaults and ranges
     p_star: float = _slider_field("p_star")
@@ -71,9 +85,9 @@ class DragParams(BedParams, PlateSize):
     sole_pitch_d: float = _slider_field("sole_pitch_d")
     speed_sqrt_gd: float = param(0.05, "drag velocity V / sqrt(g d) (paper: 3.4e-3)", lo=0.0,
                                  lo_open=True, hi=10.0)
-    transient_d: float = param(1.0, "start-up travel left out of mu (in d)", lo=0.0, hi=1e4)
-    measure_d: float = param(3.0, "travel over which mu is averaged (in d)", lo=0.01, hi=1e4)
-    n_windows: int = param(3, "windows of the measured travel for the spread of mu", lo=2,
+    transient_d: float = param(2.5, "start-up travel left out of mu (in d)", lo=0.0, hi=1e4)
+    measure_d: float = param(30.0, "travel over which mu is averaged (in d)", lo=0.01, hi=1e4)
+    n_windows: int = param(6, "windows of the measured travel for the spread of mu", lo=2,
                            hi=1000)
     samples_per_d: float = param(20.0, "series samples per d of travel (each the mean drive "
                                  "force over its interval)", lo=1.0, hi=1e4)
@@ -83,6 +97,10 @@ class DragParams(BedParams, PlateSize):
                             hi=10.0)
     gap_d: float = _slider_field("gap_d")
     max_time_s: float = param(60.0, "longest drag time", unit="s", lo=1e-3, hi=1e4)
+    steady_drift_mu: float = param(0.05, "largest drift of mu over the measured travel (the "
+                                   "windows' straight line) for a steady run", lo=0.0, hi=10.0)
+    lap_ok: bool = param(False, "allow a drag longer than one lap of the periodic bed, onto "
+                         "the plate's own track (deliberate small tests)")
 
     @property
     def speed_m_s(self) -> float:
@@ -113,6 +131,13 @@ class DragParams(BedParams, PlateSize):
             raise InputError("max_time_s", f"{self.max_time_s:g} s is shorter than the drag "
                              f"({t_drag:.4g} s for {self.transient_d + self.measure_d:g} d at "
                              f"{self.speed_sqrt_gd:g} sqrt(g d)); allowed: [{t_drag:.4g}, 1e4] s")
+        lap = self.length_d - math.sqrt(self.sigma_star) - 2.0
+        travel = self.transient_d + self.measure_d
+        if self.lateral == "periodic" and not self.lap_ok and travel > lap:
+            raise InputError("measure_d", f"transient_d + measure_d = {travel:g} d would bring "
+                             f"the plate round onto its own track on a {self.length_d:g} d long "
+                             f"bed; allowed: transient_d + measure_d <= {max(lap, 0.0):.4g} d "
+                             "(L - sqrt(Sigma*) - 2; a longer bed, or lap_ok = true)")
         if self.lateral == "walls":
             room = 0.75 * self.length_d - 0.5 * math.sqrt(self.sigma_star) - 1.0
             if self.transient_d + self.measure_d > room:
@@ -189,11 +214,19 @@ def drag_outcome(series: pd.DataFrame, p: DragParams, surface_z: float) -> dict[
              if rows.size else math.nan)
     wins = np.array_split(ratio, p.n_windows) if ratio.size >= p.n_windows else []
     means = np.array([w.mean() for w in wins])
+    drift, drift_p = _drift(means, p.measure_d)
+    complete = travel[-1] >= (p.transient_d + p.measure_d) * d * (1.0 - 1e-9)
+    steady = complete and ratio.size > 0 and not (abs(drift) > p.steady_drift_mu
+                                                  and drift_p < 0.05)
     vx = moving.vx.to_numpy()
     settle = s[s.time < -1e-12]
     sole = float(drag.z.iloc[-1]) - float(slider_spheres(p).radius.iloc[0])  # type: ignore
     return {
+        "outcome": "steady" if steady else "undecided",
         "mu": float(ratio.mean()) if ratio.size else math.nan,
+        "mu_drift": drift, "mu_drift_p": drift_p,
+        **_profiles(mid, moving.fx_drive.to_numpy() / weight, moving.z.to_numpy(),
+                    float(drag.z.iloc[0]), d),
         "mu_std": float(ratio.std(ddof=1)) if ratio.size > 1 else math.nan,
         "mu_window_std": float(means.std(ddof=1)) if means.size > 1 else math.nan,
         "n_windows": int(means.size), "n_samples": int(ratio.size),
@@ -210,3 +243,29 @@ def drag_outcome(series: pd.DataFrame, p: DragParams, surface_z: float) -> dict[
         1.0 / p.speed_sqrt_gd, "p_star": p.p_star, "sigma_star": p.sigma_star,
         "slider_mass_kg": p.mass_kg,
     }
+
+
+def _drift(means: np.ndarray, measure_d: float) -> tuple[float, float]:
+    """The change of mu over the measured travel from a straight line through the windows'
+    means, and the line's two-sided p-value (nan with fewer than 3 windows)."""
+    if means.size < 3 or not np.all(np.isfinite(means)):
+        return math.nan, math.nan
+    x = (np.arange(means.size) + 0.5) * measure_d / means.size
+    fit = stats.linregress(x, means)
+    return float(fit.slope * measure_d), float(fit.pvalue)
+
+
+def _profiles(mid: np.ndarray, ratio: np.ndarray, z: np.ndarray, z0: float, d: float
+              ) -> dict[str, list[float]]:
+    """Per d of travel from the drag start: the mean drive ratio and the plate's mean height
+    change (in d, negative: it sank). Bins with no sample are nan."""
+    if not mid.size:
+        return {"mu_profile": [], "sink_profile_d": []}
+    k = np.floor(mid / d).astype(int)
+    n = int(k.max()) + 1
+    count = np.bincount(k, minlength=n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mu = np.bincount(k, weights=ratio, minlength=n) / count
+        dz = (np.bincount(k, weights=z, minlength=n) / count - z0) / d
+    return {"mu_profile": [round(float(v), 5) if np.isfinite(v) else None for v in mu],
+            "sink_profile_d": [round(float(v), 5) if np.isfinite(v) else None for v in dz]}

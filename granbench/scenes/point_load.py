@@ -54,8 +54,9 @@ SERIES = ("time", "load", "slope_deg", "ke")
 
 
 @dataclass(frozen=True)
-class PointLoadParams(GrainParams):
-    """The paper's 2D point-load test; user-facing numbers Delta-theta [deg] and P*."""
+class LayerParams(GrainParams):
+    """The 2D layer (poured, settled, then rested under tilted gravity) and its surface-slope
+    criterion: what the point-load test and the layer's own tilt (scenes.point_tilt) share."""
 
     model: str = param("hooke", "normal contact law (the paper: linear springs)",
                        choices=("hertz", "hooke"))
@@ -68,23 +69,17 @@ class PointLoadParams(GrainParams):
     settle_ke_ratio: float = param(1e-6, "settled when KE per disk < this x m g d",
                                    lo=1e-12, hi=1.0)
     max_settle_s: float = param(2.0, "longest settling time", unit="s", lo=1e-3, hi=100.0)
-    theta_a_deg: float = param(26.0, "avalanche angle theta_a of the packing", unit="deg",
-                               lo=1.0, hi=89.0)
-    delta_theta_deg: float = param(5.0, "Delta-theta = theta_a - theta (0 < theta < "
-                                   "theta_a)", unit="deg", lo=-89.0, hi=89.0)
     relax_s: float = param(0.2, "shortest rest at theta before loading (gravity turns at "
                            "once)", unit="s", lo=0.0, hi=10.0)
     relax_ke_ratio: float = param(1e-6, "the rest at theta ends (after relax_s) once KE per "
                                   "disk < this x m g d", lo=1e-12, hi=1.0)
     max_relax_s: float = param(2.0, "longest rest at theta (then load anyway)", unit="s",
                                lo=0.0, hi=100.0)
-    # 10 /s: the slowest rate swept. Faster ramps overshoot the threshold: on YADE (4 layers)
-    # P* is +5.8 +- 1.9 % at 20, +15 % at 40, +30 % at 80 against 10 (granbench bench accuracy
-    # --scene point-load --knob p_star_rate); LIGGGHTS and the reference agree in sign
-    p_star_rate: float = param(10.0, "load ramp dP*/dt (force per grain F = rate t)",
-                               unit="1/s", lo=-1e6, hi=1e6)
-    p_star_max: float = param(50.0, "give up at this P*", lo=1e-3, hi=1e4)
-    n_loaded: int = param(6, "adjacent surface grains loaded at mid-width", lo=1, hi=1000)
+    # turned at once, 400 disks moved 0.1 deg at 10 deg (LIGGGHTS): brought to theta as the
+    # paper's slopes are, the slope change before the load measures the layer, not the jolt
+    approach_rate_deg_s: float = param(10.0, "gravity turns from 0 to theta at this rate "
+                                       "before the rest (0: at once)", unit="deg/s", lo=0.0,
+                                       hi=1000.0)
     fit_bin_d: float = param(1.0, "column bin width for the surface grains (in d)", lo=0.2,
                              hi=10.0)
     criterion_deg: float = param(0.05, "destabilized when the slope changed this much",
@@ -93,16 +88,42 @@ class PointLoadParams(GrainParams):
                                   lo=1e-6, hi=1.0)
 
     @property
-    def theta_deg(self) -> float:
-        return self.theta_a_deg - self.delta_theta_deg
-
-    @property
     def lx(self) -> float:
         return self.width_d * self.diameter_m
 
     @property
     def thickness_m(self) -> float:
         return self.thickness_d * self.diameter_m
+
+    def check(self) -> None:
+        if self.max_relax_s < self.relax_s:
+            raise InputError("max_relax_s", f"{self.max_relax_s!r} is below relax_s = "
+                             f"{self.relax_s!r}; allowed: >= relax_s")
+        if self.n_disks < 2 * self.width_d:  # fewer than two layers: no free surface
+            raise InputError("n_disks", f"{self.n_disks} disks cannot cover a "
+                             f"{self.width_d:g} d box twice; allowed: >= {2 * self.width_d:g}")
+
+
+@dataclass(frozen=True)
+class PointLoadParams(LayerParams):
+    """The paper's 2D point-load test; user-facing numbers Delta-theta [deg] and P*."""
+
+    theta_a_deg: float = param(26.0, "avalanche angle theta_a of the packing (a study with "
+                               "theta_a = \"tilt\" measures it per layer)", unit="deg",
+                               lo=1.0, hi=89.0)
+    delta_theta_deg: float = param(5.0, "Delta-theta = theta_a - theta (0 < theta < "
+                                   "theta_a)", unit="deg", lo=-89.0, hi=89.0)
+    # 10 /s: the slowest rate swept. Faster ramps overshoot the threshold: on YADE (4 layers)
+    # P* is +5.8 +- 1.9 % at 20, +15 % at 40, +30 % at 80 against 10 (granbench bench accuracy
+    # --scene point-load --knob p_star_rate); LIGGGHTS and the reference agree in sign
+    p_star_rate: float = param(10.0, "load ramp dP*/dt (force per grain F = rate t)",
+                               unit="1/s", lo=-1e6, hi=1e6)
+    p_star_max: float = param(50.0, "give up at this P*", lo=1e-3, hi=1e4)
+    n_loaded: int = param(6, "adjacent surface grains loaded at mid-width", lo=1, hi=1000)
+
+    @property
+    def theta_deg(self) -> float:
+        return self.theta_a_deg - self.delta_theta_deg
 
     def p_star_of(self, total_force: float | np.ndarray) -> float | np.ndarray:
         """P* = F_total / (n_loaded d t rho g d) (2D units: see the module doc)."""
@@ -123,12 +144,7 @@ class PointLoadParams(GrainParams):
         if self.p_star_rate <= 0.0:
             raise InputError("p_star_rate", f"{self.p_star_rate!r} must be > 0; allowed: "
                              "(0, 1e6] 1/s")
-        if self.max_relax_s < self.relax_s:
-            raise InputError("max_relax_s", f"{self.max_relax_s!r} is below relax_s = "
-                             f"{self.relax_s!r}; allowed: >= relax_s")
-        if self.n_disks < 2 * self.width_d:  # fewer than two layers: no free surface
-            raise InputError("n_disks", f"{self.n_disks} disks cannot cover a "
-                             f"{self.width_d:g} d box twice; allowed: >= {2 * self.width_d:g}")
+        super().check()
 
 
 BED_FIELDS = ("diameter_m", "polydispersity", "density_kg_m3", "young_pa", "poisson",
@@ -137,15 +153,15 @@ BED_FIELDS = ("diameter_m", "polydispersity", "density_kg_m3", "young_pa", "pois
               "max_settle_s")
 
 
-def disk_mass(r: float | np.ndarray, p: PointLoadParams) -> float | np.ndarray:
+def disk_mass(r: float | np.ndarray, p: LayerParams) -> float | np.ndarray:
     return p.density_kg_m3 * math.pi * np.asarray(r) ** 2 * p.thickness_m
 
 
-def initial_disks(p: PointLoadParams) -> pd.DataFrame:
+def initial_disks(p: LayerParams) -> pd.DataFrame:
     return packing.loose_cloud(p.n_disks, p.lx, 0.0, p.r_min, p.r_max, p.seed, dim=2)
 
 
-def _common(p: PointLoadParams, grains: pd.DataFrame, lz: float) -> dict[str, Any]:
+def _common(p: LayerParams, grains: pd.DataFrame, lz: float) -> dict[str, Any]:
     d = p.diameter_m
     return {**p.material_context(), "dimension": 2, "thickness": p.thickness_m,
             "natoms": len(grains), "lateral": "walls", "lx": p.lx, "ly": 0.0, "lz": lz,
@@ -153,7 +169,7 @@ def _common(p: PointLoadParams, grains: pd.DataFrame, lz: float) -> dict[str, An
             "grains_file": "grains.txt"}
 
 
-def bed_context(p: PointLoadParams, grains: pd.DataFrame) -> dict[str, Any]:
+def bed_context(p: LayerParams, grains: pd.DataFrame) -> dict[str, Any]:
     """`point_bed`: like the 3D `bed` case (early stop once KE < ke_settled after min_steps),
     in the 2D box."""
     d = p.diameter_m
@@ -187,21 +203,33 @@ def choose_load(surface: pd.DataFrame, lx: float, n_loaded: int) -> list[int]:
 
 def load_context(p: PointLoadParams, bed: pd.DataFrame, load_ids: list[int],
                  fit_ids: list[int]) -> dict[str, Any]:
+    duration = p.p_star_max / p.p_star_rate
+    return stage_context(p, bed, load_ids, fit_ids, p.theta_deg, duration, p.force_rate)
+
+
+def stage_context(p: LayerParams, bed: pd.DataFrame, load_ids: list[int], fit_ids: list[int],
+                  theta_deg: float, duration_s: float, force_rate: float,
+                  tilt_rate_deg_s: float = 0.0) -> dict[str, Any]:
+    """The `point_load` case: gravity turned from 0 to theta_deg at approach_rate_deg_s (at
+    once if 0), the rest, then for duration_s a force force_rate t on each loaded disk (and
+    gravity turning on at tilt_rate_deg_s)."""
     d = p.diameter_m
     lz = float((bed.z + bed.radius).max()) + 4 * d
-    duration = p.p_star_max / p.p_star_rate
     sample = max(1, round(p.sample_every_s / p.dt))
     m_all = float(disk_mass(bed.radius.to_numpy(), p).sum())
-    f_max = p.force_rate * duration * p.n_loaded
+    f_max = force_rate * duration_s * len(load_ids)
+    approach_s = theta_deg / p.approach_rate_deg_s if p.approach_rate_deg_s > 0 else 0.0
     # the whole layer free-falling for the run, plus the load's work, bounds the KE
-    v = GRAVITY * (duration + p.max_relax_s) + f_max / m_all * duration
+    v = GRAVITY * (duration_s + p.max_relax_s + approach_s) + f_max / m_all * duration_s
     m = float(disk_mass(d / 2, p))
-    return {**_common(p, bed, lz), "case": "point_load", "theta_deg": p.theta_deg,
+    return {**_common(p, bed, lz), "case": "point_load", "theta_deg": theta_deg,
             "relax_steps": math.ceil(p.max_relax_s / p.dt),
             "relax_min_steps": math.ceil(p.relax_s / p.dt), "relax_check_every": sample,
             "ke_relaxed": p.relax_ke_ratio * m * GRAVITY * d * len(bed),
-            "steps": math.ceil(duration / p.dt),
-            "sample_every": sample, "check_every": sample, "force_rate": p.force_rate,
+            "steps": math.ceil(duration_s / p.dt),
+            "sample_every": sample, "check_every": sample, "force_rate": force_rate,
+            "tilt_rate_deg_s": tilt_rate_deg_s, "theta_start_deg": 0.0,
+            "approach_steps": math.ceil(approach_s / p.dt),
             "load_ids": load_ids, "fit_ids": fit_ids, "criterion_deg": p.criterion_deg,
             "fit_x0": p.lx / 2, "fit_z0": float(bed.z.mean()),
             "ke_max": m_all * v**2 + 1e-300}
@@ -244,13 +272,13 @@ def contract_series(series: pd.DataFrame) -> pd.DataFrame:
                      f"{list(SERIES)}")
 
 
-def _bed_key(p: PointLoadParams, engine: str, version: str) -> str:
+def _bed_key(p: LayerParams, engine: str, version: str) -> str:
     blob = json.dumps({"scene": "point_bed", "engine": engine, "version": version,
                        **{n: getattr(p, n) for n in BED_FIELDS}}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
-def prepare_layer(engine: Engine, p: PointLoadParams, outdir: Path, timeout_s: float,
+def prepare_layer(engine: Engine, p: LayerParams, outdir: Path, timeout_s: float,
                   nprocs: int = 1) -> SceneResult:
     """Pour and settle the 2D layer (or reuse it from <cache>/beds/point-<key>.csv)."""
     found = engine.find()
@@ -299,15 +327,24 @@ def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
     start = series[series.time >= 0].sort_values("time").iloc[0]
     m_g_d = float(disk_mass(p.diameter_m / 2, p)) * GRAVITY * p.diameter_m
     ke_start = float(start.ke) / len(bed) / m_g_d
+    moved = float(start.slope_deg - rest.slope_deg.iloc[0]) if len(rest) else 0.0
+    approach_s = ctx["approach_steps"] * p.dt
     summary = {"threshold_force_N": f_c, "p_star": float(p.p_star_of(f_c)),
                "theta_deg": p.theta_deg, "delta_theta_deg": p.delta_theta_deg,
                "n_disks": len(bed), "n_surface": len(surface), "load_ids": load_ids,
                "destabilized": bool(np.isfinite(f_c)), "bed_reused": prepared.summary["reused"],
-               # the rest at theta: its length, the KE per disk / m g d at load start (relaxed
-               # if below relax_ke_ratio) and how far the slope moved during it
-               "relax_s": float(-rest.time.min()) if len(rest) else 0.0,
+               # the approach and the rest at theta: their lengths, the KE per disk / m g d at
+               # load start (relaxed if below relax_ke_ratio) and how far the slope moved
+               # during both
+               "approach_s": approach_s,
+               "relax_s": float(-rest.time.min()) - approach_s if len(rest) else 0.0,
                "ke_start_ratio": ke_start, "relaxed": ke_start < p.relax_ke_ratio,
-               "relax_slope_change_deg": (float(start.slope_deg - rest.slope_deg.iloc[0])
-                                          if len(rest) else 0.0)}
+               "relax_slope_change_deg": moved,
+               # a slope that moved by the criterion during the rest, before any load, had
+               # failed by itself: its threshold says nothing about the load
+               "outcome": ("bed_failed" if abs(moved) > p.criterion_deg else
+                           "destabilized" if np.isfinite(f_c) else "stable"),
+               "p_star_threshold": (float(p.p_star_of(f_c)) if abs(moved) <= p.criterion_deg
+                                    else math.nan)}
     series = series.assign(p_star=p.p_star_of(series.load.to_numpy()))
     return SceneResult("point_load", run, summary, {"series": series, "bed": bed})

@@ -110,6 +110,10 @@ def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float
         from granbench.scenes.point_load import run_point_load
 
         return run_point_load(engine, p, outdir, timeout_s, prepared=prepared, nprocs=nprocs)
+    if scene == "point-tilt":  # the same 2D layer, tilted without load
+        from granbench.scenes.point_tilt import run_point_tilt
+
+        return run_point_tilt(engine, p, outdir, timeout_s, prepared=prepared, nprocs=nprocs)
     if prepared is None:
         prepared = prepare_bed(engine, p, outdir, timeout_s, nprocs)
     if scene == "bed" or not prepared.run.ok:

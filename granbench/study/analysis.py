@@ -1,6 +1,6 @@
 """From records to the paper's quantities: sliding probability with Wilson intervals, P*_s
-(the P* of maximum sliding) with a bootstrap interval, the point-load threshold curve, the
-drag friction curve mu(P*) and the ant-mass scale P* ~ m^(1/3)."""
+(the P* of maximum sliding) with a bootstrap interval, the point-load threshold curve and
+the ant-mass scale P* ~ m^(1/3)."""
 
 from __future__ import annotations
 
@@ -144,58 +144,41 @@ def p_star_s(table: pd.DataFrame, n_boot: int = 1000, level: float = 0.95,
     return pd.DataFrame(rows)
 
 
+def t_interval(x: np.ndarray, level: float = 0.95) -> tuple[float, float]:
+    """Student-t interval of the mean of x (nan with fewer than 2 values)."""
+    from scipy import stats
+
+    x = np.asarray(x, float)
+    if x.size < 2:
+        return math.nan, math.nan
+    half = stats.t.ppf(0.5 + level / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size)
+    return float(x.mean() - half), float(x.mean() + half)
+
+
 def threshold_curve(table: pd.DataFrame) -> pd.DataFrame:
     """Point-load scene: the threshold P* at each Delta-theta over packings (mean, standard
-    deviation, median, min, max of the destabilized runs) and how many runs reached the
-    criterion before p_star_max (`destabilized` of `ok`)."""
+    deviation, 95 % t interval, median, min, max of the destabilized runs) and per
+    Delta-theta the ok runs, those that reached the criterion before p_star_max
+    (`destabilized`) and those whose slope had moved by the criterion before any load
+    (`bed_failed`: counted, never a threshold)."""
     if "p_star" not in table:  # every run failed: no summary
         table = table.assign(p_star=math.nan)
     rows = []
     for dt, g in table.groupby("delta_theta_deg", sort=True):
         ok = g[g.status == "ok"]
+        failed_bed = (ok.outcome == "bed_failed") if "outcome" in ok else pd.Series(
+            False, index=ok.index)
         flag = ok.get("destabilized", pd.Series(True, index=ok.index)).astype(bool)
-        p = ok.p_star.astype(float)[flag & np.isfinite(ok.p_star.astype(float))]
+        p = ok.p_star.astype(float)[flag & ~failed_bed & np.isfinite(ok.p_star.astype(float))]
+        lo, hi = t_interval(p.to_numpy())
         rows.append({"delta_theta_deg": float(dt), "ok": len(ok), "destabilized": len(p),
+                     "bed_failed": int(failed_bed.sum()),
                      "p_star_mean": p.mean(), "p_star_std": p.std(ddof=1) if len(p) > 1 else
-                     0.0 if len(p) else math.nan, "p_star_median": p.median(),
+                     0.0 if len(p) else math.nan, "p_star_lo": lo, "p_star_hi": hi,
+                     "p_star_median": p.median(),
                      "p_star_min": p.min(), "p_star_max": p.max(),
                      "failed": int((g.status != "ok").sum())})
     return pd.DataFrame(rows)
-
-
-def mu_curve(table: pd.DataFrame) -> pd.DataFrame:
-    """Drag scene: the friction coefficient mu at each P* over packings. The spread is the
-    standard deviation over packings; with one packing, the run's own `mu_std` (fluctuation
-    along the drag) when the summary has it. Tolerant of missing columns: no `mu` gives an
-    empty table."""
-    cols = ["p_star", "n", "mu_mean", "mu_spread", "mu_min", "mu_max", "failed"]
-    if "mu" not in table or "p_star" not in table:
-        return pd.DataFrame(columns=cols)
-    rows = []
-    for p, g in table.groupby("p_star", sort=True):
-        ok = g[(g.status == "ok") & np.isfinite(g.mu.astype(float))]
-        mu = ok.mu.astype(float)
-        if len(mu) > 1:
-            spread = float(mu.std(ddof=1))
-        elif len(mu) == 1 and "mu_std" in ok:
-            spread = float(ok.mu_std.iloc[0])
-        else:
-            spread = math.nan
-        rows.append({"p_star": float(p), "n": len(mu), "mu_mean": mu.mean(),
-                     "mu_spread": spread, "mu_min": mu.min(), "mu_max": mu.max(),
-                     "failed": int(len(g) - len(ok))})
-    return pd.DataFrame(rows, columns=cols)
-
-
-def mu_minimum(curve: pd.DataFrame) -> tuple[float, float]:
-    """(P*, mu) at the smallest mean mu, refined like P*_s by a parabola in log10 P* (the
-    paper finds the minimum near P*_s ~ 0.6)."""
-    c = curve.dropna(subset=["mu_mean"]).sort_values("p_star")
-    if not len(c):
-        return math.nan, math.nan
-    x = np.log10(c.p_star.to_numpy(float))
-    x_min, _ = peak_log_p(x, c.mu_mean.max() - c.mu_mean.to_numpy(float) + 1e-12)
-    return 10 ** x_min, float(np.interp(x_min, x, c.mu_mean.to_numpy(float)))
 
 
 def ant_mass_mg(p_star: float | np.ndarray, p_ref: float = ANT_P_STAR_REF,

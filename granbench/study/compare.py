@@ -37,6 +37,7 @@ import pandas as pd
 from granbench.errors import InputError
 from granbench.study import agreement, figures, power
 from granbench.study.analysis import wilson
+from granbench.study.spec import tilt_kind
 from granbench.study.store import Store
 
 ALPHA = 0.05
@@ -83,7 +84,8 @@ def main_kind(store: Store) -> str:
     spec = store.root / "study.json"
     if spec.exists():
         return str(json.loads(spec.read_text())["scene"])
-    kinds = pd.Series([r["kind"] for r in store.records() if r["kind"] != "tilt"])
+    kinds = pd.Series([r["kind"] for r in store.records()
+                       if r["kind"] not in ("tilt", "point-tilt")])
     if not len(kinds):
         raise ValueError(f"{store.root}: no runs to compare")
     return str(kinds.value_counts().index[0])
@@ -201,10 +203,10 @@ def compare_tables(store: Store, kind: str | None = None, n_sim: int = 200) -> C
              if len(pairs) else pd.Series(dtype=object, name="agree"))
     points = points.merge(flags.rename("agree").reset_index(), on=keys, how="left") \
         if len(flags) else points.assign(agree=None)
-    tilts = store.table("tilt")
+    tilts = store.table(tilt_kind(kind))
     grid, outcomes = grid_test(runs, tilts, n_sim) if value == "phi" else (pd.DataFrame(),
                                                                           pd.DataFrame())
-    every = pd.concat([runs.assign(kind=kind), tilts.assign(kind="tilt")]
+    every = pd.concat([runs.assign(kind=kind), tilts.assign(kind=tilt_kind(kind))]
                       if len(tilts) else [runs.assign(kind=kind)], ignore_index=True)
     timing = []
     for (engine, k), g in every.groupby(["engine", "kind"], sort=True):

@@ -26,11 +26,9 @@ from granbench import catalog, procs
 from granbench.engines import get_engine
 from granbench.errors import Fault, GranbenchError, InputError, Interrupted
 from granbench.params import with_overrides
-from granbench.scenes.bed import BedParams
 from granbench.scenes.run import run_scene
-from granbench.scenes.tilt import TiltParams
 from granbench.study.pools import Pool, engine_versions, make_pool
-from granbench.study.spec import Study
+from granbench.study.spec import TILTS, Study
 from granbench.study.store import Store, run_id
 
 
@@ -45,18 +43,19 @@ class Task:
     id: str
 
 
-def _bed_fields(p: Any) -> dict[str, Any]:
-    return {f.name: getattr(p, f.name) for f in dataclasses.fields(BedParams)}
+def _base_fields(p: Any, base: type) -> dict[str, Any]:
+    return {f.name: getattr(p, f.name) for f in dataclasses.fields(base)}
 
 
 def tilt_task(study: Study, engine: str, seed: int, version: str) -> Task:
     """The tilt run that measures the avalanche angle of packing `seed` on `engine`, on
-    exactly the bed the study's runs of that engine and seed use."""
+    exactly the bed (or 2D layer) the study's runs of that engine and seed use."""
+    kind, tilt_type, base = TILTS.get(study.scene, TILTS["slider"])
     probe = catalog.params_for(study.scene, {**study.fixed, **study.points()[0],
                                              "seed": seed})
-    p = with_overrides(TiltParams(**_bed_fields(probe)), study.tilt)
-    return Task("tilt", engine, version, seed, {}, p,
-                run_id("tilt", engine, version, dataclasses.asdict(p)))
+    p = with_overrides(tilt_type(**_base_fields(probe, base)), study.tilt)
+    return Task(kind, engine, version, seed, {}, p,
+                run_id(kind, engine, version, dataclasses.asdict(p)))
 
 
 def scene_tasks(study: Study, engine: str, seed: int, theta_a: float | None, version: str

@@ -175,8 +175,9 @@ def mu_figure(curve: pd.DataFrame, title: str, path: Path,
     fig, ax = plt.subplots(figsize=(6.0, 4.4), dpi=120)
     for i, (engine, c) in enumerate(curve.groupby("engine", sort=True)):
         c = c.dropna(subset=["mu_mean"])
-        ax.errorbar(c.p_star, c.mu_mean, yerr=c.mu_spread.fillna(0.0), fmt="o-", capsize=3,
-                    color=f"C{i}", label=f"{engine}: $\\mu$ (mean +- spread)")
+        err = np.vstack([(c.mu_mean - c.mu_lo).fillna(0.0), (c.mu_hi - c.mu_mean).fillna(0.0)])
+        ax.errorbar(c.p_star, c.mu_mean, yerr=err, fmt="o-", capsize=3, color=f"C{i}",
+                    label=f"{engine}: $\\mu$ (mean, 95 % interval over packings)")
         p_min = (minima or {}).get(engine, (math.nan, math.nan))[0]
         if math.isfinite(p_min):
             ax.axvline(p_min, color=f"C{i}", ls="--", lw=1,

@@ -61,9 +61,14 @@ def window(phi: pd.DataFrame) -> list[dict[str, Any]]:
 
 def track(runs: pd.DataFrame, diameter_m: float) -> dict[str, Any]:
     """depth / d = c P*: c by least squares through the origin over decided runs."""
+    return track_fit(decided(runs), diameter_m)
+
+
+def track_fit(dec: pd.DataFrame, diameter_m: float) -> dict[str, Any]:
+    """depth / d = c P* over the runs given: c by least squares through the origin
+    (statsmodels OLS, 95 % interval) against the paper's 0.4 and its bounds."""
     import statsmodels.api as sm
 
-    dec = decided(runs)
     if "track_depth_m" not in dec or len(dec) < 2:
         return {"n": int(len(dec)), "ratio": math.nan, "lo": math.nan, "hi": math.nan}
     y = dec.track_depth_m.astype(float) / diameter_m

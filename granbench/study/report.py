@@ -17,18 +17,17 @@ import pandas as pd
 
 from granbench.errors import InputError
 from granbench.scenes.slider import GLUED_BED_FRICTION, SliderParams
-from granbench.study import compare, figures
+from granbench.study import compare, figures, friction
 from granbench.study.analysis import (
     ANT_MASS_REF_MG,
     ANT_P_STAR_REF,
     flat_rows,
-    mu_curve,
-    mu_minimum,
     p_star_s,
     sliding_probability,
     threshold_curve,
 )
 from granbench.study.sampling import monotone_crossings
+from granbench.study.spec import tilt_kind
 from granbench.study.store import Store
 
 # kept importable under its old name
@@ -154,17 +153,20 @@ def point_load_section(runs: pd.DataFrame, out: Path, title: str) -> str:
 
 
 def drag_section(runs: pd.DataFrame, out: Path, title: str) -> str:
-    curve = _by_engine(runs, mu_curve)
+    curve = _by_engine(runs, friction.mu_curve)
     curve.to_csv(out / "mu.csv", index=False)
-    minima = {e: mu_minimum(g) for e, g in curve.groupby("engine")} if len(curve) else {}
+    minima = {}
+    for e, g in curve.groupby("engine") if len(curve) else ():
+        p, _ = friction.minimum_of(g.p_star.to_numpy(float), g.mu_mean.to_numpy(float))
+        minima[e] = (p, friction.mu_at(g, p))
     png = figures.mu_figure(curve, title, out / "mu.png", minima)
     found = "; ".join(f"{e}: mu = {m:.3g} at P* = {p:.3g}" for e, (p, m) in minima.items()
                       if math.isfinite(p))
     return (_img(png, "friction coefficient against P*") + f"<p>Minimum of mu (parabola in "
             f"log10 P* through the smallest mean and its neighbours): {found or 'none'}; the "
-            f"paper finds it near P* ~ 0.6.</p><h2>Friction coefficient per P* (spread: "
-            f"standard deviation over packings, or the run's mu_std with one packing)</h2>"
-            + _table(curve))
+            f"paper finds it near P* ~ 0.6. Steady runs only (undecided: no steady state "
+            f"over the measured travel).</p><h2>Friction coefficient per P* (mean, standard "
+            f"deviation and 95 % t interval over packings)</h2>" + _table(curve))
 
 
 def write_report(root: Path, ant_axis: bool = True) -> Path:
@@ -182,7 +184,7 @@ def write_report(root: Path, ant_axis: bool = True) -> Path:
     keys = compare.point_keys(store, kind) or sorted(spec["grid"])
     out = root / "report"
     out.mkdir(exist_ok=True)
-    tilts = store.table("tilt")
+    tilts = store.table(tilt_kind(kind))
     engines = sorted(set(runs.engine) | (set(tilts.engine) if len(tilts) else set()))
     packings = (f"adaptive, {spec['sampling']['first_repeats']} to {spec['repeats']} "
                 "packings per point" if spec.get("sampling") else f"{spec['repeats']} packings")
@@ -200,7 +202,8 @@ def write_report(root: Path, ant_axis: bool = True) -> Path:
     if len(tilts):
         for engine, g in tilts.groupby("engine", sort=True):
             ok = g[g.status == "ok"].theta_a_deg.astype(float)
-            theta += (f"<p>Avalanche angle per packing (tilt scene, {html.escape(engine)}): "
+            theta += (f"<p>Avalanche angle per packing ({tilt_kind(kind)} scene, "
+                      f"{html.escape(engine)}): "
                       f"{', '.join(f'{t:.2f}' for t in ok)} deg; mean {ok.mean():.2f} deg."
                       "</p>")
     elif theta_a is not None:

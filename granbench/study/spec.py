@@ -39,6 +39,8 @@ from granbench.engines import ENGINES, get_engine
 from granbench.errors import InputError
 from granbench.params import fields_of, with_overrides
 from granbench.scenes.bed import BedParams
+from granbench.scenes.point_load import LayerParams
+from granbench.scenes.point_tilt import PointTiltParams
 from granbench.scenes.tilt import TiltParams
 from granbench.study import checks
 from granbench.study.sampling import Design
@@ -48,8 +50,18 @@ STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out",
 ADAPTIVE_KEYS = ("levels", "confidence", "first_repeats", "max_runs", "refine")
 SWEEPABLE_SCENES = ("slider", "point-load", "drag")
 # how each scene gets its avalanche angle: measured by the tilt scene on the run's own 3D bed
-# ("tilt"), or a number; the 2D point-load layer has no tilt scene; drag is horizontal
-THETA_A = {"slider": ("tilt", "number"), "point-load": ("number",), "drag": ()}
+# ("tilt": the tilt scene, or point-tilt for the 2D layer), or a number; drag is horizontal
+THETA_A = {"slider": ("tilt", "number"), "point-load": ("tilt", "number"), "drag": ()}
+# the scene that measures a packing's theta_a ("tilt"), its parameters and the fields it
+# takes from the study's scene (the bed, or the 2D layer)
+TILTS: dict[str, tuple[str, type, type]] = {
+    "slider": ("tilt", TiltParams, BedParams),
+    "point-load": ("point-tilt", PointTiltParams, LayerParams)}
+
+
+def tilt_kind(scene: str) -> str:
+    """The record kind of the runs that measure theta_a for `scene` (tilt, point-tilt)."""
+    return TILTS.get(scene, ("tilt",))[0]
 
 
 @dataclass(frozen=True)
@@ -243,11 +255,12 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
         raise _err(path, "study.repeats", f"expected an integer in [1, 10000], got {repeats!r}")
     theta_a = _theta_a(path, scene, head)
     fixed, grid, tilt = doc.get("fixed", {}), doc.get("grid", {}), doc.get("tilt", {})
-    bed_names = set(fields_of(BedParams))
+    _, tilt_type, base_type = TILTS.get(scene, TILTS["slider"])
+    bed_names = set(fields_of(base_type))
     for key in tilt:
-        if key not in fields_of(TiltParams) or key in bed_names:
+        if key not in fields_of(tilt_type) or key in bed_names:
             raise _err(path, f"tilt.{key}", "not a tilt setting; allowed: " + ", ".join(
-                sorted(set(fields_of(TiltParams)) - bed_names)))
+                sorted(set(fields_of(tilt_type)) - bed_names)))
     known = fields_of(catalog.entry(scene).params_type)
     for table, keys in (("fixed", fixed), ("grid", grid)):
         for key in keys:
@@ -261,7 +274,7 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
             raise _err(path, f"grid.{key}", "expected a non-empty list of values")
     checks.check_types(path, "fixed", fixed, known)
     checks.check_types(path, "grid", grid, known, listed=True)
-    checks.check_types(path, "tilt", tilt, fields_of(TiltParams))
+    checks.check_types(path, "tilt", tilt, fields_of(tilt_type))
     checks.check_grid(path, fixed, grid, repeats, len(selected or engines))
     n_points = math.prod(len(v) for v in grid.values())
     design = _design(path, head, scene, grid, repeats, n_points)
@@ -269,7 +282,7 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
                   out or head.get("out", f"results/{path.stem}"), fixed, grid, tilt,
                   selected, _nprocs(path, head, nprocs, selected or engines), design)
     try:
-        with_overrides(TiltParams(), tilt)
+        with_overrides(tilt_type(), tilt)
     except InputError as exc:
         raise _err(path, f"tilt.{exc.field}", exc.message) from None
     # every grid point must be a valid parameter set (nothing runs otherwise)

@@ -1,0 +1,122 @@
+"""Scene `point-tilt` (2D): the avalanche angle of a point-load layer, measured on the layer
+itself with the point-load test's own slope criterion.
+
+The layer is point-load's (same fields, same cache: scenes.point_load.prepare_layer), its
+surface disks, its 6 would-be loaded disks at mid-width and its slope fit likewise. Gravity
+turns at once to theta_start_deg, the layer rests as before a load (at least relax_s, then
+until KE per disk < relax_ke_ratio m g d, at most max_relax_s), then gravity turns at
+rate_deg_s with no load (the `point_load` case with force_rate 0 and tilt_rate_deg_s). theta_a
+is the angle at which the fitted surface slope has moved criterion_deg (0.05 deg, the
+point-load criterion) from its value at the end of the rest, interpolated between samples.
+
+With that definition Delta-theta = theta_a - theta is the distance to the angle at which the
+same criterion fires with no load: the point-load threshold must fall to 0 there. The summary
+also reports the layer's packing (area) fraction under its surface and how far the slope
+moved during the rest at theta_start (a layer that already moved then is `bed_failed`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from granbench.engines.base import Engine
+from granbench.errors import InputError
+from granbench.params import param
+from granbench.pipeline import run_case
+from granbench.scenes.point_load import (
+    LayerParams,
+    choose_load,
+    contract_series,
+    prepare_layer,
+    stage_context,
+    surface_grains,
+)
+from granbench.scenes.run import SceneResult
+
+N_MARKED = 6  # point-load's default n_loaded: the same disks are left out of the slope fit
+
+
+@dataclass(frozen=True)
+class PointTiltParams(LayerParams):
+    theta_start_deg: float = param(10.0, "angle gravity turns to at once before the tilt",
+                                   unit="deg", lo=0.0, hi=60.0)
+    rate_deg_s: float = param(10.0, "tilt rate", unit="deg/s", lo=0.01, hi=1000.0)
+    theta_max_deg: float = param(40.0, "give up at this angle", unit="deg", lo=1.0, hi=89.0)
+
+    def check(self) -> None:
+        super().check()
+        if self.theta_max_deg <= self.theta_start_deg:
+            raise InputError("theta_max_deg", f"must exceed theta_start_deg "
+                             f"({self.theta_start_deg:g}); allowed: ({self.theta_start_deg:g}, "
+                             "89] deg")
+
+
+def crossing_time(series: pd.DataFrame, criterion_deg: float) -> float:
+    """Time [s] when |slope_deg - slope_deg at t = 0| first exceeds criterion_deg, linearly
+    interpolated between samples; NaN when it never does."""
+    s = series[series.time >= 0].sort_values("time")
+    if s.empty:
+        return math.nan
+    dev = np.abs(s.slope_deg.to_numpy() - float(s.slope_deg.iloc[0]))
+    t = s.time.to_numpy()
+    above = np.nonzero(dev > criterion_deg)[0]
+    if above.size == 0:
+        return math.nan
+    i = int(above[0])
+    if i == 0:
+        return float(t[0])
+    f = (criterion_deg - dev[i - 1]) / (dev[i] - dev[i - 1])
+    return float(t[i - 1] + f * (t[i] - t[i - 1]))
+
+
+def area_fraction(bed: pd.DataFrame, lx: float, surface: pd.DataFrame) -> float:
+    """Disk area over the box area below the mean height of the surface disks' centres
+    (the layer's packing fraction in 2D)."""
+    h = float(surface.z.mean())
+    return float((math.pi * bed.radius.to_numpy() ** 2).sum() / (lx * h))
+
+
+def run_point_tilt(engine: Engine, p: PointTiltParams, outdir: Path,
+                   timeout_s: float = 3600.0, prepared: SceneResult | None = None,
+                   nprocs: int = 1) -> SceneResult:
+    """Prepared layer -> rest at theta_start -> tilt without load -> theta_a of the layer."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    if prepared is None:
+        prepared = prepare_layer(engine, p, outdir, timeout_s, nprocs)
+    if not prepared.run.ok:
+        return prepared
+    bed = prepared.tables["bed"]
+    surface = surface_grains(bed, p.lx, p.fit_bin_d * p.diameter_m)
+    marked = choose_load(surface, p.lx, N_MARKED)
+    fit_ids = [int(i) for i in surface.id if int(i) not in set(marked)]
+    duration = (p.theta_max_deg - p.theta_start_deg) / p.rate_deg_s
+    ctx = stage_context(p, bed, marked, fit_ids, p.theta_start_deg, duration, 0.0,
+                        p.rate_deg_s)
+    run, tables = run_case(engine, "point_load", ctx, outdir / "tilt", timeout_s, nprocs,
+                           params=dataclasses.asdict(p), inputs={"grains": bed})
+    if not run.ok:
+        return SceneResult("point-tilt", run)
+    series = contract_series(tables["series"])
+    t_c = crossing_time(series, p.criterion_deg)
+    rest = series[series.time < 0]
+    start = series[series.time >= 0].sort_values("time").iloc[0]
+    moved = float(start.slope_deg - rest.slope_deg.iloc[0]) if len(rest) else 0.0
+    theta_a = p.theta_start_deg + p.rate_deg_s * t_c
+    summary: dict[str, Any] = {
+        "theta_a_deg": float(theta_a), "n_disks": len(bed), "n_surface": len(surface),
+        "packing_fraction": area_fraction(bed, p.lx, surface),
+        "rest_slope_change_deg": moved,
+        "outcome": ("bed_failed" if abs(moved) > p.criterion_deg else
+                    "avalanche" if math.isfinite(theta_a) else "no_avalanche"),
+        "bed_reused": prepared.summary["reused"]}
+    series = series.assign(theta_deg=p.theta_start_deg
+                           + p.rate_deg_s * series.time.clip(lower=0.0))
+    return SceneResult("point-tilt", run, summary, {"series": series, "bed": bed})

@@ -1,0 +1,315 @@
+"""Drag friction mu(P*) from a drag study's records: the curve over packings (steady runs
+only), where its minimum is (with a bootstrap interval over packings, against the paper's
+P*_s ~ 0.6), whether it is a minimum at all (both ends higher, one-sided paired t-tests over
+the packings, scipy), the start-up transient and the plate's sinkage measured from the runs'
+per-d profiles, and whether halving the drag speed moves mu (`speed_check`).
+
+A run recorded before drag runs had an outcome counts as steady when it has a finite mu."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from granbench.study.analysis import peak_log_p, t_interval
+
+PAPER = {"p_star_s": 0.6}
+STEADY = "steady"
+CURVE_COLUMNS = ["p_star", "n", "undecided", "failed", "mu_mean", "mu_spread", "mu_lo", "mu_hi",
+                 "mu_min", "mu_max"]
+
+
+def steady(table: pd.DataFrame) -> pd.DataFrame:
+    """The ok runs with a steady drag and a finite mu."""
+    if "mu" not in table or "p_star" not in table:
+        return table.iloc[0:0]
+    ok = table[(table.status == "ok") & np.isfinite(table.mu.astype(float))]
+    if "outcome" in ok:
+        ok = ok[ok.outcome.fillna(STEADY) == STEADY]
+    return ok
+
+
+def mu_curve(table: pd.DataFrame) -> pd.DataFrame:
+    """mu per P* over packings: mean, standard deviation (the spread over packings; with one
+    packing the run's mu_window_std), 95 % t interval of the mean, and per P* the runs that
+    were undecided (no steady state) or failed."""
+    if "mu" not in table or "p_star" not in table:
+        return pd.DataFrame(columns=CURVE_COLUMNS)
+    good = steady(table)
+    rows = []
+    for p, g in table.groupby("p_star", sort=True):
+        mu = good[good.p_star == p].mu.to_numpy(float)
+        ok = g[g.status == "ok"]
+        spread = (float(mu.std(ddof=1)) if mu.size > 1 else
+                  float(good[good.p_star == p].get("mu_window_std", pd.Series([math.nan]))
+                        .iloc[0]) if mu.size == 1 else math.nan)
+        lo, hi = t_interval(mu)
+        rows.append({"p_star": float(p), "n": int(mu.size), "undecided": int(len(ok) - mu.size),
+                     "failed": int(len(g) - len(ok)),
+                     "mu_mean": float(mu.mean()) if mu.size else math.nan,
+                     "mu_spread": spread, "mu_lo": lo, "mu_hi": hi,
+                     "mu_min": float(mu.min()) if mu.size else math.nan,
+                     "mu_max": float(mu.max()) if mu.size else math.nan})
+    return pd.DataFrame(rows, columns=CURVE_COLUMNS)
+
+
+def minimum_of(p_star: np.ndarray, mu: np.ndarray) -> tuple[float, bool]:
+    """P* of the smallest mu: the vertex of the parabola in log10 P* through the smallest
+    mean and its two neighbours (analysis.peak_log_p on -mu). (nan, False) without data."""
+    ok = np.isfinite(mu)
+    if not ok.any():
+        return math.nan, False
+    x = np.log10(np.asarray(p_star, float)[ok])
+    y = np.asarray(mu, float)[ok]
+    xs, edge = peak_log_p(x, y.max() - y + 1e-12)
+    return 10 ** xs, edge
+
+
+def mu_at(curve: pd.DataFrame, p_star: float) -> float:
+    """The curve's mean mu interpolated in log10 P* (nan outside it or without data)."""
+    c = curve.dropna(subset=["mu_mean"]).sort_values("p_star")
+    if not len(c) or not math.isfinite(p_star):
+        return math.nan
+    return float(np.interp(math.log10(p_star), np.log10(c.p_star.to_numpy(float)),
+                           c.mu_mean.to_numpy(float)))
+
+
+def _matrix(good: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """(grid P*, packings x P* array of mu, nan where a packing has no steady run)."""
+    m = good.pivot_table(index="seed", columns="p_star", values="mu", aggfunc="mean")
+    m = m.reindex(columns=sorted(m.columns))
+    return m.columns.to_numpy(float), m.to_numpy(float)
+
+
+def minimum(table: pd.DataFrame, n_boot: int = 2000, seed: int = 0) -> dict[str, Any]:
+    """The minimum of mu(P*) with a percentile bootstrap interval over packings (whole
+    packings resampled with replacement: the same bed carries every P*), how often the
+    resampled minimum sits on the grid's edge, and against the paper's P*_s ~ 0.6."""
+    good = steady(table)
+    if not len(good):
+        return {"p_star_min": math.nan, "lo": math.nan, "hi": math.nan, "at_edge": False,
+                "edge_fraction": math.nan, "mu_min": math.nan, "packings": 0,
+                "paper": PAPER["p_star_s"]}
+    xs, m = _matrix(good)
+    means = _nanmean(m, 0)
+    p_min, edge = minimum_of(xs, means)
+    rng = np.random.default_rng(seed)
+    boot, edges = [], 0
+    for _ in range(n_boot):
+        rows = m[rng.integers(0, len(m), len(m))]
+        b = _nanmean(rows, 0)
+        pb, eb = minimum_of(xs, b)
+        if math.isfinite(pb):
+            boot.append(pb)
+            edges += eb
+    lo, hi = (10 ** np.percentile(np.log10(boot), [2.5, 97.5]) if boot else (math.nan,) * 2)
+    mu_min = mu_at(pd.DataFrame({"p_star": xs, "mu_mean": means}), p_min)
+    return {"p_star_min": float(p_min), "lo": float(lo), "hi": float(hi), "at_edge": bool(edge),
+            "edge_fraction": edges / len(boot) if boot else math.nan, "mu_min": mu_min,
+            "packings": int(len(m)), "paper": PAPER["p_star_s"],
+            "paper_inside": bool(lo <= PAPER["p_star_s"] <= hi) if boot else False}
+
+
+def ends(table: pd.DataFrame) -> dict[str, Any]:
+    """Is the smallest mean mu a minimum? mu at the lightest and at the heaviest P* against
+    the P* of the smallest mean, paired over the packings that have both (one-sided paired t
+    test that the end is higher). The minimum is picked from the same data, so the p-values
+    are optimistic: they say whether the dip is there, not how surprising it is."""
+    good = steady(table)
+    out: dict[str, Any] = {"bounded": False}
+    if not len(good):
+        return out
+    xs, m = _matrix(good)
+    means = _nanmean(m, 0)
+    j = int(np.nanargmin(means))
+    out.update({"p_star_lowest": float(xs[j]), "mu_lowest": float(means[j])})
+    for side, k in (("light", 0), ("heavy", len(xs) - 1)):
+        both = np.isfinite(m[:, k]) & np.isfinite(m[:, j])
+        diff = m[both, k] - m[both, j]
+        p = (1.0 if k == j or diff.size < 2 else
+             float(stats.ttest_rel(m[both, k], m[both, j], alternative="greater").pvalue))
+        out.update({f"p_star_{side}": float(xs[k]), f"mu_{side}": float(means[k]),
+                    f"excess_{side}": float(diff.mean()) if diff.size else math.nan,
+                    f"n_{side}": int(diff.size), f"p_{side}_higher": p})
+    out["bounded"] = bool(out["p_light_higher"] < 0.05 and out["p_heavy_higher"] < 0.05)
+    return out
+
+
+def _nanmean(a: np.ndarray, axis: int) -> np.ndarray:
+    """nanmean without the warning for all-nan slices (they give nan)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(a, axis=axis)
+
+
+def _stack(rows: list[np.ndarray]) -> np.ndarray:
+    n = max(len(r) for r in rows)
+    return np.vstack([np.pad(r, (0, n - len(r)), constant_values=math.nan) for r in rows])
+
+
+def _profile(value: Any) -> np.ndarray | None:
+    if not isinstance(value, (list, tuple)) or not len(value):
+        return None
+    return np.asarray([math.nan if v is None else v for v in value], float)
+
+
+def transient(table: pd.DataFrame, tol: float = 0.05, tail_d: int = 10) -> list[dict[str, Any]]:
+    """Per P*: the start-up transient measured from the per-d profiles, as the travel after
+    which the mean profile over the runs (each divided by its own mu) stays within `tol` of 1;
+    and the plate's sinkage: its mean height change over the last `tail_d` d of travel, in d
+    and per P* d (the track depth ratio the paper puts at ~0.4)."""
+    good = steady(table)
+    rows = []
+    for p, g in good.groupby("p_star", sort=True):
+        mus, sinks = [], []
+        for r in g.itertuples():
+            m, z = _profile(getattr(r, "mu_profile", None)), _profile(
+                getattr(r, "sink_profile_d", None))
+            if m is not None:
+                mus.append(m / float(r.mu))
+            if z is not None:
+                sinks.append(z)
+        if not mus:
+            continue
+        mean = _nanmean(_stack(mus), 0)
+        off = np.flatnonzero(~(np.abs(mean - 1.0) <= tol))
+        settled = 0.0 if not off.size else (float(off[-1] + 1) if off[-1] + 1 < mean.size
+                                            else math.nan)
+        row: dict[str, Any] = {"p_star": float(p), "runs": len(mus), "transient_d": settled}
+        if sinks:
+            per_run = _nanmean(_stack(sinks)[:, -tail_d:], 1)
+            row.update({"sink_d": float(np.nanmean(per_run)),
+                        "sink_ratio": float(-np.nanmean(per_run) / p)})
+        rows.append(row)
+    return rows
+
+
+def speed_check(fast: pd.DataFrame, slow: pd.DataFrame) -> list[dict[str, Any]]:
+    """Per P* in both studies: mu at the study's speed and at the slower one, their difference
+    with a Welch 95 % interval, and whether halving the speed moved mu by less than the
+    interval of mu at the study's speed (the quasi-static test)."""
+    a, b = mu_curve(fast), mu_curve(slow)
+    ga, gb = steady(fast), steady(slow)
+    rows = []
+    for p in sorted(set(a.p_star) & set(b.p_star)):
+        x = ga[ga.p_star == p].mu.to_numpy(float)
+        y = gb[gb.p_star == p].mu.to_numpy(float)
+        ra = a[a.p_star == p].iloc[0]
+        diff = float(y.mean() - x.mean()) if x.size and y.size else math.nan
+        if x.size > 1 and y.size > 1:
+            ci = stats.ttest_ind(y, x, equal_var=False).confidence_interval(0.95)
+            lo, hi = float(ci.low), float(ci.high)
+        else:
+            lo = hi = math.nan
+        half = 0.5 * (ra.mu_hi - ra.mu_lo)
+        rows.append({"p_star": float(p), "mu": float(ra.mu_mean), "n": int(x.size),
+                     "mu_slow": float(y.mean()) if y.size else math.nan, "n_slow": int(y.size),
+                     "difference": diff, "lo": lo, "hi": hi, "half_width": float(half),
+                     "within": bool(abs(diff) < half) if math.isfinite(half) else False})
+    return rows
+
+
+def drag_findings(runs: pd.DataFrame, diameter_m: float, slower: pd.DataFrame | None = None,
+                  speed: float | None = None, slower_speed: float | None = None
+                  ) -> dict[str, Any]:
+    """The paper's drag claims as statistics: JSON keys `curve`, `minimum`, `ends`, `track`
+    (the plate's depth below the bed surface at the end of the drag per P* d), `transient`
+    and, given the records of the same study at a lower speed, `speed`."""
+    from granbench.study.findings import track_fit
+
+    good = steady(runs)
+    out: dict[str, Any] = {
+        "counts": {"runs": int(len(runs)), "steady": int(len(good)),
+                   "undecided": int(((runs.status == "ok").sum()) - len(good)),
+                   "failed": int((runs.status != "ok").sum())},
+        "curve": mu_curve(runs).to_dict("records"), "minimum": minimum(runs),
+        "ends": ends(runs), "track": track_fit(good, diameter_m),
+        "transient": transient(runs), "speed_sqrt_gd": speed}
+    if slower is not None:
+        rows = speed_check(runs, slower)
+        out["speed"] = {"slower_sqrt_gd": slower_speed, "rows": rows,
+                        "all_within": bool(rows and all(r["within"] for r in rows))}
+    return out
+
+
+def from_study(root: Path, slower: Path | None = None) -> dict[str, Any]:
+    """drag_findings() of a drag study directory (live or packed), with `slower` the same
+    study at a lower drag speed; d and the speeds from the study files (scene defaults)."""
+    from granbench.errors import InputError
+    from granbench.scenes.drag import DragParams
+    from granbench.study.store import Store
+
+    def load(path: Path) -> tuple[pd.DataFrame, dict[str, Any]]:
+        spec = json.loads((path / "study.json").read_text())
+        if spec["scene"] != "drag":
+            raise InputError("DIR", f"{path}: not a drag study (it runs {spec['scene']})")
+        runs = Store(path).table("drag")
+        if not len(runs):
+            raise InputError("DIR", f"{path}: no drag runs recorded yet")
+        return runs, {**spec.get("fixed", {})}
+
+    defaults = DragParams()
+    runs, fixed = load(root)
+    slow, slow_fixed = load(slower) if slower is not None else (None, {})
+    if slower is not None:
+        free = {"speed_sqrt_gd", "max_time_s"}
+        differ = sorted(k for k in set(fixed) | set(slow_fixed) - free
+                        if k not in free and fixed.get(k) != slow_fixed.get(k))
+        if differ:
+            raise InputError("--slower", f"{slower} is not the same drag at another speed: "
+                             f"{', '.join(differ)} differ (only speed_sqrt_gd and max_time_s "
+                             "may)")
+    return drag_findings(runs, float(fixed.get("diameter_m", defaults.diameter_m)), slow,
+                         float(fixed.get("speed_sqrt_gd", defaults.speed_sqrt_gd)),
+                         float(slow_fixed.get("speed_sqrt_gd", defaults.speed_sqrt_gd))
+                         if slower is not None else None)
+
+
+def _f(x: Any, fmt: str = ".3g") -> str:
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:{fmt}}"
+
+
+def drag_lines(f: dict[str, Any]) -> list[str]:
+    """The drag findings as plain text lines beside the paper's values."""
+    c = f["counts"]
+    out = [f"drag at V = {_f(f.get('speed_sqrt_gd'))} sqrt(g d): {c['runs']} runs, "
+           f"{c['steady']} steady, {c['undecided']} undecided, {c['failed']} failed"]
+    out.append("mu per P* (mean, 95 % t interval over packings):")
+    for r in f["curve"]:
+        out.append(f"  P* {r['p_star']:g}: {_f(r['mu_mean'])} [{_f(r['mu_lo'])}, "
+                   f"{_f(r['mu_hi'])}] n {r['n']} (undecided {r['undecided']})")
+    m = f["minimum"]
+    out.append(f"minimum of mu at P* {_f(m['p_star_min'])} [{_f(m['lo'])}, {_f(m['hi'])}] "
+               f"(bootstrap over {m['packings']} packings; at the grid edge in "
+               f"{_f(m['edge_fraction'], '.0%')}) against the paper's {m['paper']:g}")
+    e = f["ends"]
+    if "p_star_lowest" in e:
+        out.append(f"is it a minimum (one-sided paired t, ends above the lowest mean at P* "
+                   f"{e['p_star_lowest']:g}): lightest P* {e['p_star_light']:g} +"
+                   f"{_f(e['excess_light'])} (p {_f(e['p_light_higher'])}), heaviest P* "
+                   f"{e['p_star_heavy']:g} +{_f(e['excess_heavy'])} (p "
+                   f"{_f(e['p_heavy_higher'])}): {'a minimum' if e['bounded'] else 'not shown'}")
+    t = f["track"]
+    out.append(f"plate depth below the surface / (P* d): {_f(t['ratio'])} [{_f(t['lo'])}, "
+               f"{_f(t['hi'])}] over {t['n']} runs (paper 0.4; bounds 0.12-1.7)")
+    out.append("start-up transient (mean profile within 5 % of mu after) and sinkage during "
+               "the drag:")
+    for r in f["transient"]:
+        out.append(f"  P* {r['p_star']:g}: {_f(r['transient_d'])} d; sank "
+                   f"{_f(-r.get('sink_d', math.nan))} d ({r['runs']} runs)")
+    s = f.get("speed")
+    if s:
+        out.append(f"speed halved to {_f(s['slower_sqrt_gd'])} sqrt(g d) (quasi-static if mu "
+                   f"moves less than its interval):")
+        for r in s["rows"]:
+            out.append(f"  P* {r['p_star']:g}: {_f(r['mu'])} -> {_f(r['mu_slow'])} "
+                       f"({r['difference']:+.3f} [{_f(r['lo'])}, {_f(r['hi'])}], interval "
+                       f"+-{_f(r['half_width'])}): {'within' if r['within'] else 'MOVED'}")
+    return out
