@@ -89,7 +89,7 @@ def _record(i: int, point: dict, summary: dict, seed: int, status: str = "ok") -
 
 
 def synthetic(root: Path, packings: int = 6, mu=true_mu, speed: float = 0.1,
-              shift: float = 0.0, undecided: int = 0) -> Store:
+              shift: float = 0.0, undecided: int = 0, jitter: float = 0.0) -> Store:
     """A drag study whose answer is known: mu = mu(P*) + a packing offset (+-0.01) + shift;
     profiles with a 3 d start-up at 1.5 mu; the plate 0.05 P* d below the surface."""
     root.mkdir(parents=True, exist_ok=True)
@@ -98,11 +98,12 @@ def synthetic(root: Path, packings: int = 6, mu=true_mu, speed: float = 0.1,
             "fixed": {"diameter_m": D, "speed_sqrt_gd": speed}, "grid": {"p_star": P_GRID}}
     (root / "study.json").write_text(json.dumps(spec))
     store = Store(root)
+    rng = np.random.default_rng(int(speed * 1000))
     i = 0
     for s in range(packings):
         off = 0.01 * (s - (packings - 1) / 2) / packings
         for p in P_GRID:
-            m = mu(p) + off + shift + 0.002 * math.sin(7 * s + p)
+            m = mu(p) + off + shift + 0.002 * math.sin(7 * s + p) + jitter * rng.normal()
             prof = [1.5 * m] * 3 + [m] * 30
             store.put(_record(i := i + 1, {"p_star": p}, {
                 "outcome": "steady", "mu": m, "mu_window_std": 0.01, "p_star": p,
@@ -147,11 +148,16 @@ def test_transient_sinkage_and_track_ratio_are_measured_from_the_profiles(tmp_pa
 def test_halving_the_speed_is_checked_against_the_interval(tmp_path):
     fast = synthetic(tmp_path / "fast").table("drag")
     same = friction.speed_check(fast, synthetic(tmp_path / "same", speed=0.05).table("drag"))
-    moved = friction.speed_check(fast, synthetic(tmp_path / "moved", speed=0.05,
-                                                 shift=0.05).table("drag"))
+    moved = friction.speed_check(fast, synthetic(tmp_path / "moved", speed=0.05, shift=0.05,
+                                                 jitter=0.005).table("drag"))
     assert len(same) == 8 and all(r["within"] for r in same)
+    assert all(r["test"] == "paired" and r["pairs"] == 6 for r in moved)
     assert not any(r["within"] for r in moved)
     assert all(r["lo"] < 0.05 < r["hi"] for r in moved)
+    # a slower study on other packings is compared unpaired (Welch)
+    other = synthetic(tmp_path / "other", speed=0.05, shift=0.05, jitter=0.005).table("drag")
+    welch = friction.speed_check(fast, other.assign(seed=other.seed + 100))
+    assert all(r["test"] == "welch" and r["lo"] < 0.05 < r["hi"] for r in welch)
 
 
 def test_cli_findings_of_a_drag_study_with_the_slower_one(tmp_path, capsys):

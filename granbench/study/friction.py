@@ -192,26 +192,36 @@ def transient(table: pd.DataFrame, tol: float = 0.05, tail_d: int = 10) -> list[
 
 
 def speed_check(fast: pd.DataFrame, slow: pd.DataFrame) -> list[dict[str, Any]]:
-    """Per P* in both studies: mu at the study's speed and at the slower one, their difference
-    with a Welch 95 % interval, and whether halving the speed moved mu by less than the
-    interval of mu at the study's speed (the quasi-static test)."""
-    a, b = mu_curve(fast), mu_curve(slow)
+    """Per P* in both studies: mu at the study's speed and at the slower one, and their
+    difference with a 95 % interval: paired over the packings both have (the same bed under
+    the same plate path, so the bed's own undulation cancels), Welch's otherwise. Quasi-static
+    (`within`) when halving the speed moved mu by less than the half-width of the interval of
+    mu at the study's speed."""
+    a = mu_curve(fast)
     ga, gb = steady(fast), steady(slow)
     rows = []
-    for p in sorted(set(a.p_star) & set(b.p_star)):
-        x = ga[ga.p_star == p].mu.to_numpy(float)
-        y = gb[gb.p_star == p].mu.to_numpy(float)
+    for p in sorted(set(ga.p_star) & set(gb.p_star)):
+        x = ga[ga.p_star == p].groupby("seed").mu.mean()
+        y = gb[gb.p_star == p].groupby("seed").mu.mean()
+        both = sorted(set(x.index) & set(y.index))
         ra = a[a.p_star == p].iloc[0]
-        diff = float(y.mean() - x.mean()) if x.size and y.size else math.nan
-        if x.size > 1 and y.size > 1:
-            ci = stats.ttest_ind(y, x, equal_var=False).confidence_interval(0.95)
-            lo, hi = float(ci.low), float(ci.high)
+        lo = hi = math.nan
+        if len(both) >= 2:
+            diff_per = y[both].to_numpy() - x[both].to_numpy()
+            diff = float(diff_per.mean())
+            lo, hi = t_interval(diff_per)
+            kind = "paired"
         else:
-            lo = hi = math.nan
+            diff = float(y.mean() - x.mean())
+            kind = "welch"
+            if len(x) > 1 and len(y) > 1:
+                ci = stats.ttest_ind(y, x, equal_var=False).confidence_interval(0.95)
+                lo, hi = float(ci.low), float(ci.high)
         half = 0.5 * (ra.mu_hi - ra.mu_lo)
-        rows.append({"p_star": float(p), "mu": float(ra.mu_mean), "n": int(x.size),
-                     "mu_slow": float(y.mean()) if y.size else math.nan, "n_slow": int(y.size),
-                     "difference": diff, "lo": lo, "hi": hi, "half_width": float(half),
+        rows.append({"p_star": float(p), "mu": float(ra.mu_mean), "n": int(len(x)),
+                     "mu_slow": float(y.mean()), "n_slow": int(len(y)), "test": kind,
+                     "pairs": len(both), "difference": diff, "lo": lo, "hi": hi,
+                     "half_width": float(half),
                      "within": bool(abs(diff) < half) if math.isfinite(half) else False})
     return rows
 
@@ -310,6 +320,7 @@ def drag_lines(f: dict[str, Any]) -> list[str]:
                    f"moves less than its interval):")
         for r in s["rows"]:
             out.append(f"  P* {r['p_star']:g}: {_f(r['mu'])} -> {_f(r['mu_slow'])} "
-                       f"({r['difference']:+.3f} [{_f(r['lo'])}, {_f(r['hi'])}], interval "
-                       f"+-{_f(r['half_width'])}): {'within' if r['within'] else 'MOVED'}")
+                       f"({r['difference']:+.3f} [{_f(r['lo'])}, {_f(r['hi'])}] {r['test']}, "
+                       f"{r['pairs']} packings in both; interval of mu +-"
+                       f"{_f(r['half_width'])}): {'within' if r['within'] else 'MOVED'}")
     return out
