@@ -148,19 +148,26 @@ def diagram(phi: pd.DataFrame, keys: list[str], title: str, path: Path,
 
 def threshold_figure(curve: pd.DataFrame, runs: pd.DataFrame, title: str, path: Path
                      ) -> Path:
-    """Point-load threshold P* vs Delta-theta per engine: each packing (dots), mean +- standard
-    deviation over packings (error bars), on a log P* axis."""
+    """Point-load threshold P* vs Delta-theta per engine: each packing (dots; not the runs
+    whose layer moved before the load, bed_failed), the mean with its 95 % interval over
+    packings (error bars; +- std where there is no interval), on a log P* axis."""
     fig, ax = plt.subplots(figsize=(6.0, 4.4), dpi=120)
     ok = runs[(runs.status == "ok")]
+    if "outcome" in ok:
+        ok = ok[ok.outcome != "bed_failed"]
     p = pd.to_numeric(ok.get("p_star", pd.Series(np.nan, index=ok.index)), errors="coerce")
     ok = ok.assign(p_star=p)[np.isfinite(p) & (p > 0)]
     for i, (engine, c) in enumerate(curve.groupby("engine", sort=True)):
         e = ok[ok.engine == engine]
         ax.plot(e.delta_theta_deg, e.p_star, ".", color=f"C{i}", alpha=0.5)
         c = c.dropna(subset=["p_star_mean"])
-        lo = np.minimum(c.p_star_std, c.p_star_mean * 0.999)  # a log axis stays above 0
-        ax.errorbar(c.delta_theta_deg, c.p_star_mean, yerr=[lo, c.p_star_std], fmt="o-",
-                    capsize=3, color=f"C{i}", label=f"{engine}: mean +- std (dots: packings)")
+        up = (c.p_star_hi - c.p_star_mean).fillna(c.p_star_std) if "p_star_hi" in c else \
+            c.p_star_std
+        down = (c.p_star_mean - c.p_star_lo).fillna(c.p_star_std) if "p_star_lo" in c else \
+            c.p_star_std
+        down = np.minimum(down, c.p_star_mean * 0.999)  # a log axis stays above 0
+        ax.errorbar(c.delta_theta_deg, c.p_star_mean, yerr=[down, up], fmt="o-", capsize=3,
+                    color=f"C{i}", label=f"{engine}: mean, 95 % interval (dots: packings)")
     ax.set_yscale("log")
     _plain_log(ax.yaxis)
     ax.set_xlabel(r"$\Delta\theta = \theta_a - \theta$ [deg]")

@@ -148,8 +148,9 @@ def point_load_section(runs: pd.DataFrame, out: Path, title: str) -> str:
     curve.to_csv(out / "threshold.csv", index=False)
     png = figures.threshold_figure(curve, runs, title, out / "threshold.png")
     return (_img(png, "point-load threshold") + "<h2>Threshold P* of the point load (mean, "
-            "standard deviation over packings; destabilized: runs whose slope moved by the "
-            "criterion before p_star_max)</h2>" + _table(curve))
+            "standard deviation and 95 % t interval over packings; destabilized: runs whose "
+            "slope moved by the criterion before p_star_max; bed_failed: runs whose slope had "
+            "moved by it before any load, never a threshold)</h2>" + _table(curve))
 
 
 def drag_section(runs: pd.DataFrame, out: Path, title: str) -> str:
