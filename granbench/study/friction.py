@@ -238,7 +238,8 @@ def drag_findings(runs: pd.DataFrame, diameter_m: float, slower: pd.DataFrame | 
     out: dict[str, Any] = {
         "counts": {"runs": int(len(runs)), "steady": int(len(good)),
                    "undecided": int(((runs.status == "ok").sum()) - len(good)),
-                   "failed": int((runs.status != "ok").sum())},
+                   "failed": int((runs.status != "ok").sum()),
+                   "engine_hours": float(runs.wall_s.sum() / 3600.0)},
         "curve": mu_curve(runs).to_dict("records"), "minimum": minimum(runs),
         "ends": ends(runs), "track": track_fit(good, diameter_m),
         "transient": transient(runs), "speed_sqrt_gd": speed}
@@ -290,7 +291,8 @@ def drag_lines(f: dict[str, Any]) -> list[str]:
     """The drag findings as plain text lines beside the paper's values."""
     c = f["counts"]
     out = [f"drag at V = {_f(f.get('speed_sqrt_gd'))} sqrt(g d): {c['runs']} runs, "
-           f"{c['steady']} steady, {c['undecided']} undecided, {c['failed']} failed"]
+           f"{c['steady']} steady, {c['undecided']} undecided, {c['failed']} failed; "
+           f"{c['engine_hours']:.2f} engine-hours (sum of run wall times, beds included)"]
     out.append("mu per P* (mean, 95 % t interval over packings):")
     for r in f["curve"]:
         out.append(f"  P* {r['p_star']:g}: {_f(r['mu_mean'])} [{_f(r['mu_lo'])}, "

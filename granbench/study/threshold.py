@@ -62,6 +62,8 @@ def point_findings(runs: pd.DataFrame, tilts: pd.DataFrame) -> dict[str, Any]:
     return {"curve": threshold_curve(runs).to_dict("records"), "trend": trend(runs),
             "layers": layers(tilts),
             "counts": {"runs": int(len(runs)), "failed": int((runs.status != "ok").sum()),
+                       "engine_hours": float((runs.wall_s.sum() + (tilts.wall_s.sum() if
+                                                                  len(tilts) else 0.0)) / 3600),
                        **{k: int((outcome == k).sum())
                           for k in ("destabilized", "stable", "bed_failed")}}}
 
@@ -89,7 +91,8 @@ def point_lines(f: dict[str, Any]) -> list[str]:
     c, la, t = f["counts"], f["layers"], f["trend"]
     out = [f"point-load: {c['runs']} runs, {c['destabilized']} destabilized, {c['stable']} "
            f"stable up to p_star_max, {c['bed_failed']} bed_failed (slope moved before any "
-           f"load), {c['failed']} failed"]
+           f"load), {c['failed']} failed; {c['engine_hours']:.2f} engine-hours with the "
+           "tilts (sum of run wall times, layers included)"]
     if la["packings"]:
         out.append(f"layers (point-tilt): theta_a {_f(la['theta_a_deg'], '.2f')} deg "
                    f"[{_f(la['lo'], '.2f')}, {_f(la['hi'], '.2f')}], sd "
