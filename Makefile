@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade
 
-.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report compare clean
+.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report drag-report compare clean
 
 setup: engines install
 
@@ -36,15 +36,24 @@ test: lint unit verify
 paper:
 	$(PYTHON) -m granbench run studies/paper-fig3a.toml
 	$(PYTHON) -m granbench pack data/paper-fig3a
-	$(MAKE) paper-report
+	$(MAKE) fig3a-report
 
-# The committed study's figure, tables and findings, rebuilt from data/ without an engine.
-paper-report:
+# The committed studies' figures, tables and findings, rebuilt from data/ without an engine.
+paper-report: fig3a-report drag-report
+
+fig3a-report:
 	$(PYTHON) -m granbench report data/paper-fig3a
 	mkdir -p docs/paper-fig3a
 	cp data/paper-fig3a/report/diagram.png data/paper-fig3a/report/phi.csv docs/paper-fig3a/
 	$(PYTHON) -m granbench findings data/paper-fig3a --json docs/paper-fig3a/findings.json \
 	  > docs/paper-fig3a/findings.txt
+
+drag-report:
+	$(PYTHON) -m granbench report data/drag
+	mkdir -p docs/drag
+	cp data/drag/report/mu.png data/drag/report/mu.csv docs/drag/
+	$(PYTHON) -m granbench findings data/drag --slower data/drag-slow \
+	  --json docs/drag/findings.json > docs/drag/findings.txt
 
 compare:
 	$(PYTHON) -m granbench run studies/compare.toml

@@ -51,3 +51,20 @@ def test_committed_study_rebuilds_its_findings_and_phi_table(study):
     pd.testing.assert_frame_equal(phi.reset_index(drop=True),
                                   committed[phi.columns].reset_index(drop=True),
                                   check_dtype=False)
+
+
+def test_committed_drag_study_rebuilds_its_findings_and_mu_table():
+    """data/drag (with data/drag-slow, the quasi-static check) -> docs/drag/findings.json and
+    mu.csv exactly (`make drag-report`)."""
+    from granbench.study import friction
+
+    data, slow, docs = ROOT / "data" / "drag", ROOT / "data" / "drag-slow", ROOT / "docs" / "drag"
+    for d in (data, slow):
+        assert (d / "records.jsonl.gz").exists(), f"{d}: records are committed packed"
+    f = json.loads(json.dumps(friction.from_study(data, slow), default=float))
+    _close(f, json.loads((docs / "findings.json").read_text()))
+    curve = friction.mu_curve(Store(data).table("drag"))
+    committed = pd.read_csv(docs / "mu.csv")
+    pd.testing.assert_frame_equal(curve.reset_index(drop=True),
+                                  committed[curve.columns].reset_index(drop=True),
+                                  check_dtype=False)

@@ -139,7 +139,9 @@ def test_a_monotone_mu_is_not_called_a_minimum(tmp_path):
 def test_transient_sinkage_and_track_ratio_are_measured_from_the_profiles(tmp_path):
     runs = synthetic(tmp_path / "s").table("drag")
     rows = friction.transient(runs)
+    # 3 d at 1.5 mu: the 3 d smoothing is within 10 % from the third d on
     assert [r["transient_d"] for r in rows] == [3.0] * 8
+    assert all(r["startup_ratio"] == pytest.approx(1.5) for r in rows)
     assert all(r["sink_ratio"] == pytest.approx(0.01) for r in rows)
     f = friction.drag_findings(runs, D)
     assert f["track"]["ratio"] == pytest.approx(0.05, rel=1e-6)

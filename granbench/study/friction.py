@@ -160,11 +160,13 @@ def _profile(value: Any) -> np.ndarray | None:
     return np.asarray([math.nan if v is None else v for v in value], float)
 
 
-def transient(table: pd.DataFrame, tol: float = 0.05, tail_d: int = 10) -> list[dict[str, Any]]:
-    """Per P*: the start-up transient measured from the per-d profiles, as the travel after
-    which the mean profile over the runs (each divided by its own mu) stays within `tol` of 1;
-    and the plate's sinkage: its mean height change over the last `tail_d` d of travel, in d
-    and per P* d (the track depth ratio the paper puts at ~0.4)."""
+def transient(table: pd.DataFrame, tol: float = 0.1, smooth_d: int = 3, hold_d: int = 5,
+              tail_d: int = 10) -> list[dict[str, Any]]:
+    """Per P*: the start-up transient measured from the per-d profiles. Each run's profile is
+    divided by its own mu, averaged over the runs and smoothed over `smooth_d` d (one run's
+    per-d values follow the bed's undulation, +-20 %); the transient is the first travel from
+    which the next `hold_d` d all lie within `tol` of 1 (nan if none). Also the plate's height
+    change over the last `tail_d` d of travel against the drag start, in d and per P* d."""
     good = steady(table)
     rows = []
     for p, g in good.groupby("p_star", sort=True):
@@ -179,13 +181,15 @@ def transient(table: pd.DataFrame, tol: float = 0.05, tail_d: int = 10) -> list[
         if not mus:
             continue
         mean = _nanmean(_stack(mus), 0)
-        off = np.flatnonzero(~(np.abs(mean - 1.0) <= tol))
-        settled = 0.0 if not off.size else (float(off[-1] + 1) if off[-1] + 1 < mean.size
-                                            else math.nan)
-        row: dict[str, Any] = {"p_star": float(p), "runs": len(mus), "transient_d": settled}
+        smooth = np.convolve(mean, np.ones(smooth_d) / smooth_d, mode="valid")
+        ok = np.abs(smooth - 1.0) <= tol
+        starts = [k for k in range(len(ok) - hold_d + 1) if ok[k:k + hold_d].all()]
+        row: dict[str, Any] = {"p_star": float(p), "runs": len(mus),
+                               "transient_d": float(starts[0]) if starts else math.nan,
+                               "startup_ratio": float(np.nanmean(mean[:2]))}
         if sinks:
             per_run = _nanmean(_stack(sinks)[:, -tail_d:], 1)
-            row.update({"sink_d": float(np.nanmean(per_run)),
+            row.update({"height_change_d": float(np.nanmean(per_run)),
                         "sink_ratio": float(-np.nanmean(per_run) / p)})
         rows.append(row)
     return rows
@@ -311,11 +315,12 @@ def drag_lines(f: dict[str, Any]) -> list[str]:
     t = f["track"]
     out.append(f"plate depth below the surface / (P* d): {_f(t['ratio'])} [{_f(t['lo'])}, "
                f"{_f(t['hi'])}] over {t['n']} runs (paper 0.4; bounds 0.12-1.7)")
-    out.append("start-up transient (mean profile within 5 % of mu after) and sinkage during "
-               "the drag:")
+    out.append("start-up transient (the runs' mean profile, 3 d smoothing, within 10 % of mu "
+               "for 5 d from), mu over the first 2 d / mu, plate height change during the drag:")
     for r in f["transient"]:
-        out.append(f"  P* {r['p_star']:g}: {_f(r['transient_d'])} d; sank "
-                   f"{_f(-r.get('sink_d', math.nan))} d ({r['runs']} runs)")
+        out.append(f"  P* {r['p_star']:g}: {_f(r['transient_d'])} d; start-up "
+                   f"{_f(r['startup_ratio'])}; height {r.get('height_change_d', math.nan):+.3f}"
+                   f" d ({r['runs']} runs)")
     s = f.get("speed")
     if s:
         out.append(f"speed halved to {_f(s['slower_sqrt_gd'])} sqrt(g d) (quasi-static if mu "
