@@ -142,6 +142,9 @@ def test_transient_sinkage_and_track_ratio_are_measured_from_the_profiles(tmp_pa
     # 3 d at 1.5 mu: the 3 d smoothing is within 10 % from the third d on
     assert [r["transient_d"] for r in rows] == [3.0] * 8
     assert all(r["startup_ratio"] == pytest.approx(1.5) for r in rows)
+    # the second half of the travel is past the start-up: the run's own mu
+    assert [r["mu_second_half"] for r in rows] == pytest.approx(
+        friction.mu_curve(runs).mu_mean.to_list(), abs=0.01)
     assert all(r["sink_ratio"] == pytest.approx(0.01) for r in rows)
     f = friction.drag_findings(runs, D)
     assert f["track"]["ratio"] == pytest.approx(0.05, rel=1e-6)

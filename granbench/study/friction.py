@@ -166,16 +166,20 @@ def transient(table: pd.DataFrame, tol: float = 0.1, smooth_d: int = 3, hold_d: 
     divided by its own mu, averaged over the runs and smoothed over `smooth_d` d (one run's
     per-d values follow the bed's undulation, +-20 %); the transient is the first travel from
     which the next `hold_d` d all lie within `tol` of 1 (nan if none). Also the plate's height
-    change over the last `tail_d` d of travel against the drag start, in d and per P* d."""
-    good = steady(table)
+    change over the last `tail_d` d of travel against the drag start, in d and per P* d.
+    Every ok run counts here, undecided ones too: they are the ones still in their start-up."""
+    if "mu" not in table or "p_star" not in table:
+        return []
+    good = table[(table.status == "ok") & np.isfinite(table.mu.astype(float))]
     rows = []
     for p, g in good.groupby("p_star", sort=True):
-        mus, sinks = [], []
+        mus, sinks, late = [], [], []
         for r in g.itertuples():
             m, z = _profile(getattr(r, "mu_profile", None)), _profile(
                 getattr(r, "sink_profile_d", None))
             if m is not None:
                 mus.append(m / float(r.mu))
+                late.append(float(np.nanmean(m[len(m) // 2:])))
             if z is not None:
                 sinks.append(z)
         if not mus:
@@ -186,7 +190,10 @@ def transient(table: pd.DataFrame, tol: float = 0.1, smooth_d: int = 3, hold_d: 
         starts = [k for k in range(len(ok) - hold_d + 1) if ok[k:k + hold_d].all()]
         row: dict[str, Any] = {"p_star": float(p), "runs": len(mus),
                                "transient_d": float(starts[0]) if starts else math.nan,
-                               "startup_ratio": float(np.nanmean(mean[:2]))}
+                               "startup_ratio": float(np.nanmean(mean[:2])),
+                               # mu over the second half of the travel: a plate that digs in
+                               # has not reached its steady mu at the window's start
+                               "mu_second_half": float(np.mean(late))}
         if sinks:
             per_run = _nanmean(_stack(sinks)[:, -tail_d:], 1)
             row.update({"height_change_d": float(np.nanmean(per_run)),
@@ -315,11 +322,13 @@ def drag_lines(f: dict[str, Any]) -> list[str]:
     t = f["track"]
     out.append(f"plate depth below the surface / (P* d): {_f(t['ratio'])} [{_f(t['lo'])}, "
                f"{_f(t['hi'])}] over {t['n']} runs (paper 0.4; bounds 0.12-1.7)")
-    out.append("start-up transient (the runs' mean profile, 3 d smoothing, within 10 % of mu "
-               "for 5 d from), mu over the first 2 d / mu, plate height change during the drag:")
+    out.append("start-up transient (the ok runs' mean profile, 3 d smoothing, within 10 % "
+               "of mu for 5 d from), mu over the first 2 d / mu, plate height change during "
+               "the drag:")
     for r in f["transient"]:
         out.append(f"  P* {r['p_star']:g}: {_f(r['transient_d'])} d; start-up "
-                   f"{_f(r['startup_ratio'])}; height {r.get('height_change_d', math.nan):+.3f}"
+                   f"{_f(r['startup_ratio'])}; mu over the second half "
+                   f"{_f(r['mu_second_half'])}; height {r.get('height_change_d', math.nan):+.3f}"
                    f" d ({r['runs']} runs)")
     s = f.get("speed")
     if s:
