@@ -47,6 +47,7 @@ from granbench.params import param
 from granbench.pipeline import run_case
 from granbench.runner import RunResult, RunStatus
 from granbench.scenes import packing
+from granbench.scenes.crossing import first_crossing
 from granbench.scenes.grains import GRAVITY, GrainParams
 from granbench.scenes.run import SceneResult, cache_dir, publish_csv
 
@@ -245,23 +246,20 @@ def fit_slope_deg(x: np.ndarray, z: np.ndarray) -> float:
     return math.degrees(math.atan(float(np.dot(xc, z - z.mean())) / den))
 
 
+def slope_change(series: pd.DataFrame) -> tuple[pd.DataFrame, np.ndarray]:
+    """The samples from t = 0 on (sorted) and |slope_deg - slope_deg at t = 0| at each."""
+    s = series[series.time >= 0].sort_values("time")
+    if s.empty:
+        return s, np.zeros(0)
+    return s, np.abs(s.slope_deg.to_numpy() - float(s.slope_deg.iloc[0]))
+
+
 def threshold(series: pd.DataFrame, criterion_deg: float) -> float:
     """Total load [N] when |slope_deg - slope_deg at load start| first exceeds criterion_deg,
     linearly interpolated between samples; NaN when it never does. The start is the first
     sample at time >= 0."""
-    s = series[series.time >= 0].sort_values("time")
-    if s.empty:
-        return math.nan
-    dev = np.abs(s.slope_deg.to_numpy() - float(s.slope_deg.iloc[0]))
-    load = s.load.to_numpy()
-    above = np.nonzero(dev > criterion_deg)[0]
-    if above.size == 0:
-        return math.nan
-    i = int(above[0])
-    if i == 0:
-        return float(load[0])
-    f = (criterion_deg - dev[i - 1]) / (dev[i] - dev[i - 1])
-    return float(load[i - 1] + f * (load[i] - load[i - 1]))
+    s, dev = slope_change(series)
+    return first_crossing(dev, s.load.to_numpy(), criterion_deg) if len(s) else math.nan
 
 
 def contract_series(series: pd.DataFrame) -> pd.DataFrame:

@@ -23,18 +23,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from granbench.engines.base import Engine
 from granbench.errors import InputError
 from granbench.params import param
 from granbench.pipeline import run_case
+from granbench.scenes.crossing import first_crossing
 from granbench.scenes.point_load import (
     LayerParams,
     choose_load,
     contract_series,
     prepare_layer,
+    slope_change,
     stage_context,
     surface_grains,
 )
@@ -61,19 +62,8 @@ class PointTiltParams(LayerParams):
 def crossing_time(series: pd.DataFrame, criterion_deg: float) -> float:
     """Time [s] when |slope_deg - slope_deg at t = 0| first exceeds criterion_deg, linearly
     interpolated between samples; NaN when it never does."""
-    s = series[series.time >= 0].sort_values("time")
-    if s.empty:
-        return math.nan
-    dev = np.abs(s.slope_deg.to_numpy() - float(s.slope_deg.iloc[0]))
-    t = s.time.to_numpy()
-    above = np.nonzero(dev > criterion_deg)[0]
-    if above.size == 0:
-        return math.nan
-    i = int(above[0])
-    if i == 0:
-        return float(t[0])
-    f = (criterion_deg - dev[i - 1]) / (dev[i] - dev[i - 1])
-    return float(t[i - 1] + f * (t[i] - t[i - 1]))
+    s, dev = slope_change(series)
+    return first_crossing(dev, s.time.to_numpy(), criterion_deg) if len(s) else math.nan
 
 
 def area_fraction(bed: pd.DataFrame, lx: float, surface: pd.DataFrame) -> float:

@@ -14,13 +14,13 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from granbench import contact
 from granbench.errors import InputError
 from granbench.params import param
 from granbench.scenes.bed import BedParams
+from granbench.scenes.crossing import first_crossing
 from granbench.scenes.grains import GRAVITY
 
 
@@ -80,12 +80,4 @@ def avalanche_angle(series: pd.DataFrame, threshold: float) -> float:
     """theta [deg] where the mean surface displacement first crosses `threshold`, linearly
     interpolated between samples; NaN when it never does."""
     s = series.sort_values("time")
-    disp, theta = s.surface_disp.to_numpy(), s.theta_deg.to_numpy()
-    above = np.nonzero(disp > threshold)[0]
-    if above.size == 0:
-        return math.nan
-    i = int(above[0])
-    if i == 0:
-        return float(theta[0])
-    f = (threshold - disp[i - 1]) / (disp[i] - disp[i - 1])
-    return float(theta[i - 1] + f * (theta[i] - theta[i - 1]))
+    return first_crossing(s.surface_disp.to_numpy(), s.theta_deg.to_numpy(), threshold)

@@ -36,6 +36,7 @@ from granbench.study.analysis import (
     p_star_s,
     sliding_probability,
 )
+from granbench.study.text import num
 
 PAPER = {"p_star_s": 0.6, "track_ratio": 0.4, "track_bounds": (0.12, 1.7),
          "glued_friction": 0.40, "theta_a_deg": 29.0, "level": 0.4}
@@ -216,15 +217,11 @@ def from_study(root: Path) -> dict[str, Any]:
     return out
 
 
-def _f(x: Any, fmt: str = ".3g") -> str:
-    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:{fmt}}"
-
-
 def lines(f: dict[str, Any]) -> list[str]:
     """The findings as plain text lines, claim by claim, beside the paper's value."""
     c = f["counts"]
-    out = [f"theta_a {_f(f['theta_a_deg'], '.2f')} deg (sd over packings "
-           f"{_f(f.get('theta_a_spread_deg'), '.2f')}), Sigma* {f['sigma_star']:g}; decided "
+    out = [f"theta_a {num(f['theta_a_deg'], '.2f')} deg (sd over packings "
+           f"{num(f.get('theta_a_spread_deg'), '.2f')}), Sigma* {f['sigma_star']:g}; decided "
            f"runs {c['n']}, undecided {c['undecided']}, bed_failed {c['bed_failed']}, "
            f"failed {c['failed']}"]
     out.append("window (paper: bounded; one-sided Fisher p that the end is below the max):")
@@ -239,23 +236,23 @@ def lines(f: dict[str, Any]) -> list[str]:
             out.append(f"  dtheta {r['delta_theta_deg']:g}: no maximum (phi the same at every "
                        "decided P*)")
             continue
-        out.append(f"  dtheta {r['delta_theta_deg']:g}: {_f(r['p_star_s'])} "
-                   f"[{_f(r['lo'])}, {_f(r['hi'])}]{' at grid edge' if r['at_edge'] else ''}")
+        out.append(f"  dtheta {r['delta_theta_deg']:g}: {num(r['p_star_s'])} "
+                   f"[{num(r['lo'])}, {num(r['hi'])}]{' at grid edge' if r['at_edge'] else ''}")
     t = f["track"]
-    out.append(f"track depth / (P* d): {_f(t['ratio'])} [{_f(t['lo'])}, {_f(t['hi'])}] over "
+    out.append(f"track depth / (P* d): {num(t['ratio'])} [{num(t['lo'])}, {num(t['hi'])}] over "
                f"{t['n']} runs (paper 0.4; bounds 0.12-1.7)")
     v = f["travel"]
-    out.append(f"travel of plates that stopped: 95 % within {_f(v['q95_d'])} d (max "
-               f"{_f(v['max_d'])} d, {v['moved_then_stopped']} plates) against l* "
+    out.append(f"travel of plates that stopped: 95 % within {num(v['q95_d'])} d (max "
+               f"{num(v['max_d'])} d, {v['moved_then_stopped']} plates) against l* "
                f"{v['l_star_d']:g} d")
     out.append("rim arrest P* (measured | rim model published, derived with tan theta):")
     for r in f["rim"]:
-        meas = (f"{_f(r['arrest_p_star'])} [{_f(r['lo'])}, {_f(r['hi'])}]"
+        meas = (f"{num(r['arrest_p_star'])} [{num(r['lo'])}, {num(r['hi'])}]"
                 if r["kind"] == "crossing" else
-                f"not reached up to P* {_f(r['arrest_p_star'])}" if r["kind"] == "above_grid"
+                f"not reached up to P* {num(r['arrest_p_star'])}" if r["kind"] == "above_grid"
                 else "no sliding to arrest")
         out.append(f"  dtheta {r['delta_theta_deg']:g}: {meas} | "
-                   f"{_f(r.get('rim_published'))}, {_f(r.get('rim_derived'))}")
+                   f"{num(r.get('rim_published'))}, {num(r.get('rim_derived'))}")
     a = f.get("amontons")
     if a:
         out.append(f"Amontons-Coulomb (mu {a['mu_glued']:g}): slides for dtheta < "

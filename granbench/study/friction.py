@@ -19,6 +19,7 @@ import pandas as pd
 from scipy import stats
 
 from granbench.study.analysis import peak_log_p, t_interval
+from granbench.study.text import num
 
 PAPER = {"p_star_s": 0.6}
 STEADY = "steady"
@@ -294,49 +295,45 @@ def from_study(root: Path, slower: Path | None = None) -> dict[str, Any]:
                          if slower is not None else None)
 
 
-def _f(x: Any, fmt: str = ".3g") -> str:
-    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:{fmt}}"
-
-
 def drag_lines(f: dict[str, Any]) -> list[str]:
     """The drag findings as plain text lines beside the paper's values."""
     c = f["counts"]
-    out = [f"drag at V = {_f(f.get('speed_sqrt_gd'))} sqrt(g d): {c['runs']} runs, "
+    out = [f"drag at V = {num(f.get('speed_sqrt_gd'))} sqrt(g d): {c['runs']} runs, "
            f"{c['steady']} steady, {c['undecided']} undecided, {c['failed']} failed; "
            f"{c['engine_hours']:.2f} engine-hours (sum of run wall times, beds included)"]
     out.append("mu per P* (mean, 95 % t interval over packings):")
     for r in f["curve"]:
-        out.append(f"  P* {r['p_star']:g}: {_f(r['mu_mean'])} [{_f(r['mu_lo'])}, "
-                   f"{_f(r['mu_hi'])}] n {r['n']} (undecided {r['undecided']})")
+        out.append(f"  P* {r['p_star']:g}: {num(r['mu_mean'])} [{num(r['mu_lo'])}, "
+                   f"{num(r['mu_hi'])}] n {r['n']} (undecided {r['undecided']})")
     m = f["minimum"]
-    out.append(f"minimum of mu at P* {_f(m['p_star_min'])} [{_f(m['lo'])}, {_f(m['hi'])}] "
+    out.append(f"minimum of mu at P* {num(m['p_star_min'])} [{num(m['lo'])}, {num(m['hi'])}] "
                f"(bootstrap over {m['packings']} packings; at the grid edge in "
-               f"{_f(m['edge_fraction'], '.0%')}) against the paper's {m['paper']:g}")
+               f"{num(m['edge_fraction'], '.0%')}) against the paper's {m['paper']:g}")
     e = f["ends"]
     if "p_star_lowest" in e:
         out.append(f"is it a minimum (one-sided paired t, ends above the lowest mean at P* "
                    f"{e['p_star_lowest']:g}): lightest P* {e['p_star_light']:g} +"
-                   f"{_f(e['excess_light'])} (p {_f(e['p_light_higher'])}), heaviest P* "
-                   f"{e['p_star_heavy']:g} +{_f(e['excess_heavy'])} (p "
-                   f"{_f(e['p_heavy_higher'])}): {'a minimum' if e['bounded'] else 'not shown'}")
+                   f"{num(e['excess_light'])} (p {num(e['p_light_higher'])}), heaviest P* "
+                   f"{e['p_star_heavy']:g} +{num(e['excess_heavy'])} (p "
+                   f"{num(e['p_heavy_higher'])}): {'a minimum' if e['bounded'] else 'not shown'}")
     t = f["track"]
-    out.append(f"plate depth below the surface / (P* d): {_f(t['ratio'])} [{_f(t['lo'])}, "
-               f"{_f(t['hi'])}] over {t['n']} runs (paper 0.4; bounds 0.12-1.7)")
+    out.append(f"plate depth below the surface / (P* d): {num(t['ratio'])} [{num(t['lo'])}, "
+               f"{num(t['hi'])}] over {t['n']} runs (paper 0.4; bounds 0.12-1.7)")
     out.append("start-up transient (the ok runs' mean profile, 3 d smoothing, within 10 % "
                "of mu for 5 d from), mu over the first 2 d / mu, plate height change during "
                "the drag:")
     for r in f["transient"]:
-        out.append(f"  P* {r['p_star']:g}: {_f(r['transient_d'])} d; start-up "
-                   f"{_f(r['startup_ratio'])}; mu over the second half "
-                   f"{_f(r['mu_second_half'])}; height {r.get('height_change_d', math.nan):+.3f}"
+        out.append(f"  P* {r['p_star']:g}: {num(r['transient_d'])} d; start-up "
+                   f"{num(r['startup_ratio'])}; mu over the second half "
+                   f"{num(r['mu_second_half'])}; height {r.get('height_change_d', math.nan):+.3f}"
                    f" d ({r['runs']} runs)")
     s = f.get("speed")
     if s:
-        out.append(f"speed halved to {_f(s['slower_sqrt_gd'])} sqrt(g d) (quasi-static if mu "
+        out.append(f"speed halved to {num(s['slower_sqrt_gd'])} sqrt(g d) (quasi-static if mu "
                    f"moves less than its interval):")
         for r in s["rows"]:
-            out.append(f"  P* {r['p_star']:g}: {_f(r['mu'])} -> {_f(r['mu_slow'])} "
-                       f"({r['difference']:+.3f} [{_f(r['lo'])}, {_f(r['hi'])}] {r['test']}, "
+            out.append(f"  P* {r['p_star']:g}: {num(r['mu'])} -> {num(r['mu_slow'])} "
+                       f"({r['difference']:+.3f} [{num(r['lo'])}, {num(r['hi'])}] {r['test']}, "
                        f"{r['pairs']} packings in both; interval of mu +-"
-                       f"{_f(r['half_width'])}): {'within' if r['within'] else 'MOVED'}")
+                       f"{num(r['half_width'])}): {'within' if r['within'] else 'MOVED'}")
     return out

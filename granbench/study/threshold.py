@@ -17,6 +17,7 @@ import pandas as pd
 from scipy import stats
 
 from granbench.study.analysis import t_interval, threshold_curve
+from granbench.study.text import num
 
 
 def thresholds(runs: pd.DataFrame) -> pd.DataFrame:
@@ -83,10 +84,6 @@ def from_study(root: Path) -> dict[str, Any]:
     return out
 
 
-def _f(x: Any, fmt: str = ".3g") -> str:
-    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:{fmt}}"
-
-
 def point_lines(f: dict[str, Any]) -> list[str]:
     c, la, t = f["counts"], f["layers"], f["trend"]
     out = [f"point-load: {c['runs']} runs, {c['destabilized']} destabilized, {c['stable']} "
@@ -94,18 +91,18 @@ def point_lines(f: dict[str, Any]) -> list[str]:
            f"load), {c['failed']} failed; {c['engine_hours']:.2f} engine-hours with the "
            "tilts (sum of run wall times, layers included)"]
     if la["packings"]:
-        out.append(f"layers (point-tilt): theta_a {_f(la['theta_a_deg'], '.2f')} deg "
-                   f"[{_f(la['lo'], '.2f')}, {_f(la['hi'], '.2f')}], sd "
-                   f"{_f(la['theta_a_sd'], '.2f')} over {la['packings']} packings; area "
-                   f"fraction {_f(la['packing_fraction'])}")
+        out.append(f"layers (point-tilt): theta_a {num(la['theta_a_deg'], '.2f')} deg "
+                   f"[{num(la['lo'], '.2f')}, {num(la['hi'], '.2f')}], sd "
+                   f"{num(la['theta_a_sd'], '.2f')} over {la['packings']} packings; area "
+                   f"fraction {num(la['packing_fraction'])}")
     else:
         out.append(f"theta_a fixed by the study file: {f.get('theta_a')} deg")
     out.append("threshold P* per Delta-theta (mean, 95 % t interval over packings):")
     for r in f["curve"]:
-        out.append(f"  dtheta {r['delta_theta_deg']:g}: {_f(r['p_star_mean'])} "
-                   f"[{_f(r['p_star_lo'])}, {_f(r['p_star_hi'])}] n {r['destabilized']} of "
+        out.append(f"  dtheta {r['delta_theta_deg']:g}: {num(r['p_star_mean'])} "
+                   f"[{num(r['p_star_lo'])}, {num(r['p_star_hi'])}] n {r['destabilized']} of "
                    f"{r['ok']} (bed_failed {r['bed_failed']})")
     out.append(f"trend (paper: the threshold falls towards theta_a): Spearman rho "
-               f"{_f(t['rho'])}, p {_f(t['p'])} over {t['n']} runs: "
+               f"{num(t['rho'])}, p {num(t['p'])} over {t['n']} runs: "
                f"{'reproduced' if t['falls_towards_theta_a'] else 'not shown'}")
     return out
