@@ -10,6 +10,8 @@ from __future__ import annotations
 import functools
 import math
 
+import numpy as np
+
 
 def effective_modulus(E1: float, nu1: float, E2: float | None = None, nu2: float | None = None
                       ) -> float:
@@ -209,3 +211,33 @@ def restitution_keyword_for(beta: float) -> float:
     """The coefficientRestitution from which LIGGGHTS derives beta (it inverts
     beta = -ln e / sqrt(ln^2 e + pi^2))."""
     return 1.0 if beta <= 0 else linear_restitution_with_tension(beta)
+
+
+def rocking_period(radius: float, density: float, E: float, nu: float, beta: float,
+                   theta_deg: float, gravity: float = 9.81) -> float:
+    """Period [s] of the slow rocking mode of a Hertz-Mindlin sphere held on a plane of its
+    own material tilted by theta (tan theta below the rolling friction), with LIGGGHTS' epsd2
+    rolling spring k_r = k_t R^2 against the wall and its tangential dashpot
+    gamma_t = 2 sqrt(5/6) beta sqrt(k_t m).
+
+    Two degrees of freedom, the centre's x and the rotation phi (u = R phi): the tangential
+    spring stretches by x - u, the rolling spring turns by phi; k_t = 8 G* sqrt(R delta) at the
+    static overlap under m g cos theta. The slow mode of M q'' + C q' + K q = 0 (damped; its
+    frequency is the imaginary part of the state matrix's eigenvalue) depends on k_r: without
+    the rolling spring its frequency is zero."""
+    m = sphere_mass(radius, density)
+    e_eff = effective_modulus(E, nu, E, nu)
+    g_eff = effective_shear_modulus(E, nu, E, nu)
+    weight = m * gravity * math.cos(math.radians(theta_deg))
+    delta = (3.0 * weight / (4.0 * e_eff * math.sqrt(radius))) ** (2.0 / 3.0)
+    kt = 8.0 * g_eff * math.sqrt(radius * delta)
+    ct = 2.0 * math.sqrt(5.0 / 6.0) * beta * math.sqrt(kt * m)
+    mass = np.diag([m, 0.4 * m])  # coordinates (x, u = R phi): I / R^2 = 2/5 m
+    stretch = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    k = kt * stretch + np.diag([0.0, kt])  # + the rolling spring k_r phi^2 = k_t u^2
+    c = ct * stretch
+    minv = np.linalg.inv(mass)
+    state = np.block([[np.zeros((2, 2)), np.eye(2)], [-minv @ k, -minv @ c]])
+    omega = np.abs(np.linalg.eigvals(state).imag)
+    slow = float(np.min(omega[omega > 0.0]))
+    return 2.0 * math.pi / slow

@@ -73,3 +73,27 @@ def test_rayleigh_time_step():
     dt = contact.rayleigh_time_step(1e-3, 2500.0, 5e7, 0.25)
     g = 5e7 / 2.5
     assert dt == pytest.approx(math.pi * 1e-3 * math.sqrt(2500 / g) / (0.1631 * 0.25 + 0.8766))
+
+
+def test_rocking_period_of_the_undamped_two_mode_system():
+    """Without damping the slow mode of (x, u = R phi) with M = m diag(1, 2/5) and
+    K = kt [[1, -1], [-1, 2]] (tangential spring plus epsd2's kr = kt R^2) has
+    omega^2 = lambda kt / m, 0.4 lambda^2 - 2.4 lambda + 1 = 0:
+    lambda = (2.4 - sqrt(4.16)) / 0.8."""
+    r, rho, e, nu, th = 1e-3, 2500.0, 5e7, 0.25, 4.0
+    m = contact.sphere_mass(r, rho)
+    w = m * 9.81 * math.cos(math.radians(th))
+    delta = (3 * w / (4 * contact.effective_modulus(e, nu) * math.sqrt(r))) ** (2 / 3)
+    kt = 8 * contact.effective_shear_modulus(e, nu) * math.sqrt(r * delta)
+    lam = (2.4 - math.sqrt(4.16)) / 0.8
+    expected = 2 * math.pi / math.sqrt(lam * kt / m)
+    assert contact.rocking_period(r, rho, e, nu, 0.0, th) == pytest.approx(expected, rel=1e-9)
+    # the tangential dashpot pins the contact point: with it the period moves towards rolling
+    # without slip on the rolling spring alone, omega^2 = kr / (I + m R^2) = kt / (1.4 m)
+    locked = 2 * math.pi * math.sqrt(1.4 * m / kt)
+    damped = contact.rocking_period(r, rho, e, nu, 0.2, th)
+    assert locked < damped < expected
+    assert contact.rocking_period(r, rho, e, nu, 1e3, th) == pytest.approx(locked, rel=1e-3)
+    # a stiffer contact: kt ~ E^(2/3) (E* and G* ~ E, delta ~ E^(-2/3)), the period ~ E^(-1/3)
+    assert contact.rocking_period(r, rho, 8 * e, nu, 0.0, th) == pytest.approx(
+        expected / 2, rel=1e-9)

@@ -134,3 +134,17 @@ def test_verify_json_rows_carry_their_check(tmp_path, capsys):
     for r in rows:  # the reference's spin is far below its bound: a pass, with no "error"
         assert r["passed"] and r["rel_error"] is None and r["value"] <= r["limit"]
     assert "<=" in text and "need two engines" in text
+
+
+def test_rocking_period_is_read_from_interpolated_zero_crossings():
+    import numpy as np
+    import pandas as pd
+
+    from granbench.verify import measure
+
+    t = np.linspace(0.0, 0.01, 401)
+    x = 3e-6 + 1e-8 * np.exp(-50.0 * t) * np.cos(2 * np.pi * t / 1.17e-3 + 0.3)
+    df = pd.DataFrame({"time": t, "x": x, "vx": np.gradient(x, t)})
+    assert measure.rocking_period(df) == pytest.approx(1.17e-3, rel=2e-3)
+    with pytest.raises(measure.MeasureError):
+        measure.rocking_period(df.assign(x=3e-6 + 1e-9 * t))

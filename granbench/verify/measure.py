@@ -98,3 +98,21 @@ def incline_motion(df: pd.DataFrame, start_fraction: float = 0.3) -> dict[str, f
     slope = float(np.polyfit(t[sel], vx[sel], 1)[0])
     return {"acceleration": slope, "final_speed": float(vx[-1]),
             "displacement": float(x[-1] - x[0]), "duration": float(t[-1] - t[0])}
+
+
+def rocking_period(df: pd.DataFrame, start_fraction: float = 0.1) -> float:
+    """Period [s] of a held body's rocking: twice the mean spacing of the zero crossings of
+    its centre's x about its mean over the last third of the run, each crossing interpolated
+    linearly between frames, after `start_fraction` of the run (the contact settles first)."""
+    g = df.groupby("time", sort=True)
+    t = np.asarray(g.size().index, dtype=float)
+    x = g["x"].mean().to_numpy()
+    tail = t >= t[0] + 2.0 / 3.0 * (t[-1] - t[0])
+    y = x - x[tail].mean()
+    sel = t >= t[0] + start_fraction * (t[-1] - t[0])
+    t, y = t[sel], y[sel]
+    k = np.nonzero(np.sign(y[:-1]) * np.sign(y[1:]) < 0)[0]
+    if k.size < 3:
+        raise MeasureError(f"{k.size} zero crossings of the rocking: no period to measure")
+    tz = t[k] - y[k] * (t[k + 1] - t[k]) / (y[k + 1] - y[k])
+    return float(2.0 * np.diff(tz).mean())

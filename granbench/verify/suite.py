@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from granbench import contact
 from granbench.engines.base import Engine
 from granbench.errors import GranbenchError, InputError
 from granbench.params import validate
@@ -134,6 +135,15 @@ def _items() -> list[Item]:
     items.append(Item("incline-rolling-friction-rolls", "incline",
                       InclineParams(theta_deg=20.0, **rr),
                       (Check("acceleration", _const(5 / 7 * GRAVITY * (s - 0.2 * c)), 0.02),)))
+    # held by its rolling friction (tan 4 deg < 0.2), the sphere rocks: its slow mode couples
+    # the tangential spring and epsd2's rolling spring k_r = k_t R^2; without that spring (or
+    # with the older epsd k_r = 2.25 k_n mu_r^2 R^2) its period is several times longer
+    rock = InclineParams(theta_deg=4.0, friction=0.5, rolling_friction=0.2, duration_s=0.01)
+    items.append(Item("incline-rolling-stiffness-rocks", "incline", rock,
+                      (Check("rocking_period", _const(contact.rocking_period(
+                          rock.radius_m, rock.density_kg_m3, rock.young_pa, rock.poisson,
+                          contact.damping_ratio("hertz", rock.restitution), rock.theta_deg,
+                          GRAVITY)), 0.02),)))
     items.append(Item("incline-pair-holds", "incline", InclineParams(body="pair", theta_deg=12.0),
                       (Check("final_speed_ratio", _const(HOLD_RATIO), 0.0, UPPER),)))
     s, c = sin_cos(25.0)
@@ -170,6 +180,8 @@ def measure_item(item: Item, tables: dict) -> dict[str, float]:
         return {f"overlap_{i}": float(x)
                 for i, x in enumerate(physics.column_overlaps(df))}
     m = measure.incline_motion(df)
+    if any(c.quantity == "rocking_period" for c in item.checks):
+        m["rocking_period"] = measure.rocking_period(df)
     free = GRAVITY * math.sin(math.radians(item.params.theta_deg)) * m["duration"]
     m["final_speed_ratio"] = abs(m["final_speed"]) / free if free > 0 else abs(m["final_speed"])
     return m
