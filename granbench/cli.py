@@ -274,10 +274,14 @@ def _adaptive_plan(study) -> str:
             if study.theta_a == "tilt" else "")
     return (f"{study.name}: {study.scene} on {', '.join(study.run_engines)}, adaptive: first "
             f"pass {n} grid points x {d.first_repeats} packings = {d.first_pass(n)} runs{per}"
-            f"; then {d.first_repeats} more packings per round where the "
-            f"{100 * d.confidence:g} % interval contains a level "
+            f"; then {'up to ' if d.step == 'fewest' else ''}{d.first_repeats} more packings "
+            f"per round where the {100 * d.confidence:g} % interval contains a level "
             f"({', '.join(f'{v:g}' for v in d.levels)}), up to {study.repeats} per point"
+            + (f" or an interval half-width of {d.resolution:g} (not a row's largest phi)"
+               if d.resolution else "")
             + (", new P* points by bisection" if d.refine else "")
+            + (f", at least {d.bracket_repeats} at both ends of a final bracket"
+               if d.bracket_repeats else "")
             + f"; budget {d.max_runs} runs{per} (full grid: {n * study.repeats}){tilt}"
             f" -> {study.out}")
 

@@ -42,23 +42,35 @@ def world(rep: int):
     return outcome
 
 
+RULES = {"step": "fewest", "resolution": 0.2, "bracket_repeats": 5}
+
+
+@pytest.mark.parametrize("rules", [{}, RULES], ids=["plain", "rules"])
 @pytest.mark.parametrize("refine", [False, True])
-def test_stopping_rule_holds_on_a_synthetic_surface(refine):
-    design = sampling.Design((0.4,), 0.8, 3, 16, 10 ** 6, refine)
+def test_stopping_rule_holds_on_a_synthetic_surface(refine, rules):
+    design = sampling.Design((0.4,), 0.8, 3, 16, 10 ** 6, refine, **rules)
+    keys = [sampling.key_of(p) for p in GRID]
+    gap = sampling.min_log_gap(keys) if refine else math.inf
     for rep in range(20):
         plan = sampling.replay(design, GRID, world(rep))
         assert plan.finished and plan.reason in ("decided", "cap")
         assert plan.runs == sum(t.runs for t in plan.tallies.values())
         points = list(plan.tallies)
         done = sampling.superseded(points, plan.tallies, design, len(GRID)) if refine else set()
+        tops = sampling.row_tops(points, plan.tallies)
+        ends = sampling.final_ends(points, plan.tallies, design, gap)
         for p, t in plan.tallies.items():
             assert t.runs <= 16
             lo, hi = sampling.interval(t.k, t.n, 0.8)
             # a point left with an interval around 0.4 is at its cap, or a bisection has put
-            # closer points on either side of the level
+            # closer points on either side of the level, or (resolution) its interval is
+            # narrow and it is not the largest estimate of its row
             if lo <= 0.4 <= hi:
-                assert t.runs == 16 or p in done, (p, t)
-        if not refine:  # far from the window: decided in the first pass of 3 packings
+                narrow = rules and (hi - lo) / 2 <= 0.2 and p not in tops
+                assert t.runs == 16 or p in done or narrow, (p, t)
+            if rules and p in ends:  # the iso-line is interpolated between these two
+                assert t.runs >= 5, (p, t)
+        if not refine and not rules:  # far from the window: decided in the first pass
             far = [t for p, t in plan.tallies.items()
                    if window(dict(p)["delta_theta_deg"], dict(p)["p_star"]) < 1e-3]
             assert far and all(t.runs == 3 and t.k == 0 for t in far)
@@ -94,9 +106,10 @@ def test_budget_is_never_exceeded_and_most_uncertain_points_go_first():
     assert plan.reason == "budget" and plan.runs == 14
 
 
-def test_replay_is_the_same_whatever_is_known_of_the_current_round():
+@pytest.mark.parametrize("rules", [{}, RULES], ids=["plain", "rules"])
+def test_replay_is_the_same_whatever_is_known_of_the_current_round(rules):
     """Part of a round recorded (a kill) changes nothing of what is run next."""
-    design = sampling.Design((0.4,), 0.9, 3, 12, 10 ** 6, True)
+    design = sampling.Design((0.4,), 0.9, 3, 12, 10 ** 6, True, **rules)
     full = sampling.replay(design, GRID, world(3))
     known: dict = {}
 
@@ -114,6 +127,61 @@ def test_replay_is_the_same_whatever_is_known_of_the_current_round():
             known[task] = world(3)(*task)
     assert plan.runs == full.runs and plan.tallies == full.tallies
     assert plan.refined == full.refined
+
+
+def sequence(slid):
+    """Outcomes by packing alone: `slid(seed)` says whether the packing slid."""
+    return lambda p, s: "slid" if slid(dict(p)["p_star"], s) else "stopped"
+
+
+def test_fewest_step_gives_only_the_packings_that_could_decide_a_point():
+    design = sampling.Design((0.4,), 0.8, 3, 16, step="fewest")
+    tally = sampling.Tally
+    assert sampling.fewest_more(tally(3, 3, 2), design) == 1  # 3/4: interval above 0.4
+    assert sampling.fewest_more(tally(2, 2, 0), design) == 1  # 0/3: interval below 0.4
+    assert sampling.fewest_more(tally(3, 3, 1), design) == 3  # 2 more decide nothing
+    # packings 0 and 2 slide, 1 does not, then every one slides: 2/3, then 3/4 decides
+    outcome = sequence(lambda p, s: s != 1)
+    plan = sampling.replay(design, [{"p_star": 1.0}], outcome)
+    assert plan.runs == 4 and plan.round == 1 and plan.reason == "decided"
+    plain = sampling.replay(sampling.Design((0.4,), 0.8, 3, 16), [{"p_star": 1.0}], outcome)
+    assert plain.runs == 6  # 3 more: 5/6
+
+
+def test_resolution_stops_a_point_near_the_level_but_not_its_rows_largest():
+    # P* 0.1: a third of the packings slide, P* 1: half of them (the row's largest), P* 10: none
+    outcome = sequence(lambda p, s: {0.1: s % 3 == 0, 1.0: s % 2 == 0, 10.0: False}[p])
+    grid = [{"p_star": p} for p in (0.1, 1.0, 10.0)]
+    runs = {}
+    for resolution in (0.0, 0.2):
+        design = sampling.Design((0.4,), 0.8, 3, 16, resolution=resolution)
+        plan = sampling.replay(design, grid, outcome)
+        runs[resolution] = {dict(p)["p_star"]: t for p, t in plan.tallies.items()}
+        assert plan.reason == "cap"
+    assert {p: t.runs for p, t in runs[0.0].items()} == {0.1: 16, 1.0: 16, 10.0: 3}
+    assert {p: t.runs for p, t in runs[0.2].items()} == {0.1: 9, 1.0: 16, 10.0: 3}
+    t = runs[0.2][0.1]  # 3/9: the interval still contains 0.4, half-width <= 0.2
+    lo, hi = sampling.interval(t.k, t.n, 0.8)
+    assert lo < 0.4 < hi and (hi - lo) / 2 <= 0.2
+    lo, hi = sampling.interval(2, 6, 0.8)  # 3 packings earlier it was wider
+    assert (hi - lo) / 2 > 0.2
+
+
+def test_bracket_repeats_go_to_both_ends_of_a_final_bracket_only():
+    outcome = sequence(lambda p, s: p > 0.5)  # phi steps from 0 to 1 at P* = 0.5
+    grid = [{"p_star": 0.1}, {"p_star": 10.0}]
+    # without bisection the two grid points are the final bracket: 0/3 and 3/3 decide them,
+    # yet each gets 6 packings
+    for repeats, runs in ((0, 3), (6, 6)):
+        plan = sampling.replay(sampling.Design((0.4,), 0.8, 3, 16, bracket_repeats=repeats),
+                               grid, outcome)
+        assert [t.runs for t in plan.tallies.values()] == [runs, runs]
+    # with bisection (finest half-gap 0.5 decade): 1 and 0.3162 are added; (0.3162, 1) is
+    # the final bracket, the grid points beside it need no more than their first pass
+    plan = sampling.replay(sampling.Design((0.4,), 0.8, 3, 16, refine=True, step="fewest",
+                                           bracket_repeats=6), grid, outcome)
+    got = {dict(p)["p_star"]: t.runs for p, t in plan.tallies.items()}
+    assert got == {0.1: 3, 0.3162: 6, 1.0: 6, 10.0: 3}
 
 
 def test_crossings_use_every_point_with_its_own_packings():
@@ -151,6 +219,10 @@ p_star = [0.1, 0.3, 1.0, 3.0, 10.0]
 """
 
 
+RULE_KEYS = 'step = "fewest"\nresolution = 0.2\nbracket_repeats = 5\n'
+WITH_RULES = STUDY.replace("refine = true\n", "refine = true\n" + RULE_KEYS)
+
+
 class Crash(Exception):
     pass
 
@@ -186,8 +258,9 @@ def records(root: Path) -> dict[str, dict]:
             for r in Store(root).records()}
 
 
-def test_resume_mid_round_and_worker_count_give_the_same_records(tmp_path, monkeypatch):
-    path = write(tmp_path, STUDY)
+@pytest.mark.parametrize("text", [STUDY, WITH_RULES], ids=["plain", "rules"])
+def test_resume_mid_round_and_worker_count_give_the_same_records(tmp_path, monkeypatch, text):
+    path = write(tmp_path, text)
     run, _ = fake_runner()
     monkeypatch.setattr(execute, "run_task", run)
     ref = tmp_path / "ref"
@@ -291,6 +364,19 @@ def test_too_small_budget_and_bad_keys_are_refused(tmp_path, capsys):
         (("first_repeats = 3", "first_repeats = 9"),
          "s.toml: study.first_repeats: expected an integer in [1, 8] (at most study.repeats"),
         (("refine = true", 'refine = "yes"'), "s.toml: study.refine: expected true or false"),
+        (("refine = true", 'refine = true\nstep = "greedy"'),
+         "s.toml: study.step: 'greedy' is not allowed; one of first_repeats, fewest"),
+        (("refine = true", "refine = true\nresolution = 0.7"),
+         "s.toml: study.resolution: expected a half-width of phi's interval in (0, 0.5), "
+         "got 0.7"),
+        (("refine = true", "refine = true\nresolution = true"),
+         "s.toml: study.resolution: expected a half-width"),
+        (("refine = true", "refine = true\nbracket_repeats = 9"),
+         "s.toml: study.bracket_repeats: expected an integer in [0, 8] (at most "
+         "study.repeats), got 9"),
+        (('sampling = "adaptive"\nconfidence = 0.8\nfirst_repeats = 3\nmax_runs = 100\n'
+          'refine = true\n', 'step = "fewest"\n'),
+         's.toml: study.step: only with sampling = "adaptive"'),
         (("p_star = [0.1, 0.3, 1.0, 3.0, 10.0]", "p_star = [1.0]"),
          "s.toml: study.refine: bisects in P*: needs grid.p_star with at least 2 values"),
     ]:
@@ -305,6 +391,10 @@ def test_grid_studies_keep_their_study_json(tmp_path):
     assert "sampling" not in doc and "design" not in doc
     doc = spec.load(write(tmp_path, STUDY)).as_json()
     assert doc["sampling"]["mode"] == "adaptive" and doc["sampling"]["levels"] == [0.4]
+    assert (doc["sampling"]["step"], doc["sampling"]["resolution"],
+            doc["sampling"]["bracket_repeats"]) == ("first_repeats", 0.0, 0)  # off by default
+    design = spec.load(write(tmp_path, WITH_RULES)).design
+    assert (design.step, design.resolution, design.bracket_repeats) == ("fewest", 0.2, 5)
 
 
 def test_contours_fill_only_the_p_star_a_row_lacks():

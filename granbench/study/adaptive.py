@@ -112,7 +112,8 @@ def read_progress(root: Path) -> dict[str, Any]:
 
 
 REASONS = {"decided": "every point decided against the levels",
-           "cap": "every point decided or at its packing cap (study.repeats)",
+           "cap": "every point decided, or at its packing cap (study.repeats) or its "
+                  "resolution (study.resolution)",
            "budget": "the run budget (max_runs) is spent"}
 
 

@@ -6,6 +6,14 @@ contains one of the iso-levels, up to `max_repeats` per point, and (with `refine
 packings to new P* points at the geometric mean of neighbours whose estimates lie on either
 side of a level. It stops when no point asks for more, or when `max_runs` is spent.
 
+Three opt-in rules (off by default, so existing studies replay unchanged): `step = "fewest"`
+gives a point only the fewest packings that could decide it; `resolution` stops a point whose
+interval still contains a level once its half-width is that narrow, unless it has the largest
+estimate of its row (whether phi reaches the level there at all rests on that point);
+`bracket_repeats` gives both ends of a final bracket (neighbours on either side of a level
+that bisection no longer splits) at least that many packings, decided or not: the iso-line is
+interpolated between them, and a side read from 3 packings is often the wrong one.
+
 Everything here is a pure function of the outcomes already known: `replay` rebuilds the
 rounds from the start each time, and a round's tasks depend only on the outcomes of the rounds
 before it, never on the order in which runs finished. A killed study therefore resumes into
@@ -42,6 +50,10 @@ class Design:
     max_repeats: int = 16  # packings per point at most (the study's `repeats`)
     max_runs: int = 10 ** 9  # runs of the study's scene per engine
     refine: bool = False
+    step: str = "first_repeats"  # or "fewest": the fewest packings that could decide a point
+    resolution: float = 0.0  # an undecided point stops at this Wilson half-width (0: never)
+    # (except the largest estimate of its row)
+    bracket_repeats: int = 0  # packings at least of a final bracket's ends (0: none)
 
     def first_pass(self, n_points: int) -> int:
         return n_points * self.first_repeats
@@ -97,6 +109,34 @@ def decided(t: Tally, design: Design) -> bool:
     return all(not lo <= level <= hi for level in design.levels)
 
 
+def fewest_more(t: Tally, design: Design) -> int:
+    """The fewest more packings after which the point could be decided (all of them slid, or
+    all stopped), at most `first_repeats`."""
+    for m in range(1, design.first_repeats):
+        if decided(Tally(t.runs + m, t.n + m, t.k + m), design) or decided(
+                Tally(t.runs + m, t.n + m, t.k), design):
+            return m
+    return design.first_repeats
+
+
+def resolved(t: Tally, design: Design) -> bool:
+    """Whether an undecided point's interval is narrower than +- `resolution`: its phi is
+    known well enough although it lies near a level."""
+    lo, hi = interval(t.k, t.n, design.confidence)
+    return (hi - lo) / 2 <= design.resolution
+
+
+def row_tops(points: list[PointKey], tallies: dict[PointKey, Tally]) -> set[PointKey]:
+    """The points with the largest estimate of their row (ties: all of them)."""
+    out: set[PointKey] = set()
+    for row in _rows(points).values():
+        have = [p for p in row if tallies[p].n]
+        if have:
+            top = max(tallies[p].phi for p in have)
+            out |= {p for p in have if tallies[p].phi == top}
+    return out
+
+
 def _closeness(t: Tally, design: Design) -> float:
     """Distance of phi from the nearest level in standard errors (smaller: more uncertain);
     the estimate is shrunk ((k + 1/2) / (n + 1)) so that 0/n and n/n have a finite error."""
@@ -124,6 +164,27 @@ def _with_p(p: PointKey, value: float) -> PointKey:
     return tuple((k, value if k == P_KEY else v) for k, v in p)
 
 
+def _brackets(points: list[PointKey], tallies: dict[PointKey, Tally], design: Design):
+    """Neighbours in a row (P* order) whose estimates lie on either side of a level, with
+    their P* and the phi change across them."""
+    for row in _rows(points).values():
+        for a, b in zip(row, row[1:], strict=False):
+            ta, tb = tallies[a], tallies[b]
+            if not (ta.n and tb.n):
+                continue
+            lo, hi = sorted((ta.phi, tb.phi))
+            if any(lo < level <= hi for level in design.levels):
+                yield a, b, float(dict(a)[P_KEY]), float(dict(b)[P_KEY]), hi - lo
+
+
+def final_ends(points: list[PointKey], tallies: dict[PointKey, Tally], design: Design,
+               min_gap: float) -> set[PointKey]:
+    """Both ends of every bracket that bisection no longer splits (without `refine`: of every
+    bracket): the iso-line is interpolated between them."""
+    return {q for a, b, pa, pb, _ in _brackets(points, tallies, design)
+            if not design.refine or math.log10(pb / pa) / 2 < min_gap for q in (a, b)}
+
+
 def bisections(points: list[PointKey], tallies: dict[PointKey, Tally], design: Design,
                min_gap: float) -> list[tuple[float, PointKey]]:
     """New P* points, each with the phi change across its pair (larger first): the geometric
@@ -131,21 +192,13 @@ def bisections(points: list[PointKey], tallies: dict[PointKey, Tally], design: D
     the halves stay at least `min_gap` decades wide. Rounded to 4 significant digits."""
     known = set(points)
     out = []
-    for row in _rows(points).values():
-        for a, b in zip(row, row[1:], strict=False):
-            ta, tb = tallies[a], tallies[b]
-            if not (ta.n and tb.n):
-                continue
-            lo, hi = sorted((ta.phi, tb.phi))
-            if not any(lo < level <= hi for level in design.levels):
-                continue
-            pa, pb = float(dict(a)[P_KEY]), float(dict(b)[P_KEY])
-            if math.log10(pb / pa) / 2 < min_gap:
-                continue
-            mid = _with_p(a, float(f"{math.sqrt(pa * pb):.4g}"))
-            if mid not in known and pa < dict(mid)[P_KEY] < pb:
-                out.append((hi - lo, mid))
-                known.add(mid)
+    for a, _b, pa, pb, change in _brackets(points, tallies, design):
+        if math.log10(pb / pa) / 2 < min_gap:
+            continue
+        mid = _with_p(a, float(f"{math.sqrt(pa * pb):.4g}"))
+        if mid not in known and pa < dict(mid)[P_KEY] < pb:
+            out.append((change, mid))
+            known.add(mid)
     return sorted(out, key=lambda c: -c[0])
 
 
@@ -178,15 +231,24 @@ def next_round(design: Design, points: list[PointKey], tallies: dict[PointKey, T
     capped = 0
     n_grid = len(points) if n_grid is None else n_grid
     dropped = superseded(points, tallies, design, n_grid) if design.refine else set()
+    ends = final_ends(points, tallies, design, min_gap) if design.bracket_repeats else set()
+    tops = row_tops(points, tallies) if design.resolution else set()
     for i, p in enumerate(points):
         t = tallies[p]
-        if t.n == 0 or decided(t, design) or p in dropped:
+        if t.n == 0 or p in dropped:
             continue  # (no decided run after a pass: it will not learn)
-        if t.runs >= design.max_repeats:
+        short = design.bracket_repeats - t.runs if p in ends else 0  # packings it lacks
+        undecided = not decided(t, design)
+        if not (undecided or short > 0):
+            continue
+        if t.runs >= design.max_repeats or (undecided and p not in tops
+                                            and resolved(t, design)):
             capped += 1
             continue
-        wants.append((_closeness(t, design), i, p,
-                      min(design.first_repeats, design.max_repeats - t.runs)))
+        more = 0 if not undecided else fewest_more(t, design) if design.step == "fewest" \
+            else design.first_repeats
+        more = min(design.first_repeats, max(more, short), design.max_repeats - t.runs)
+        wants.append((_closeness(t, design), i, p, more))
     new = bisections(points, tallies, design, min_gap) if design.refine else []
     for j, (_change, p) in enumerate(new):
         wants.append((-1.0, len(points) + j, p, min(design.first_repeats,

@@ -14,6 +14,9 @@
     # first_repeats = 4         #   packings per point in the first pass (repeats: the cap)
     # max_runs = 300            #   budget of scene runs per engine
     # refine = true             #   new P* points by bisection in log P* across a level
+    # step = "fewest"           #   per round: the fewest packings that could decide a point
+    # resolution = 0.2          #   an undecided point stops at this interval half-width
+    # bracket_repeats = 5       #   packings at least of either end of a final bracket
     [fixed]                     # scene parameters shared by every run
     length_d = 12.0
     [grid]                      # lists of values; every combination is a grid point
@@ -46,8 +49,10 @@ from granbench.study import checks
 from granbench.study.sampling import Design
 
 STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out", "nprocs",
-              "sampling", "levels", "confidence", "first_repeats", "max_runs", "refine"}
-ADAPTIVE_KEYS = ("levels", "confidence", "first_repeats", "max_runs", "refine")
+              "sampling", "levels", "confidence", "first_repeats", "max_runs", "refine",
+              "step", "resolution", "bracket_repeats"}
+ADAPTIVE_KEYS = ("levels", "confidence", "first_repeats", "max_runs", "refine", "step",
+                 "resolution", "bracket_repeats")
 SWEEPABLE_SCENES = ("slider", "point-load", "drag")
 # how each scene gets its avalanche angle: measured by the tilt scene on the run's own 3D bed
 # ("tilt": the tilt scene, or point-tilt for the 2D layer), or a number; drag is horizontal
@@ -228,7 +233,17 @@ def _design(path: Path, head: dict[str, Any], scene: str, grid: dict[str, list[A
                    f"({n_points} points x {first} packings = {first_pass} runs); allowed: "
                    f">= {first_pass}")
     budget = _int(path, "max_runs", budget, first_pass, 10 ** 9)
-    return Design(tuple(sorted(set(levels))), confidence, first, repeats, budget, refine)
+    step = head.get("step", "first_repeats")
+    if step not in ("first_repeats", "fewest"):
+        raise _err(path, "study.step", f"{step!r} is not allowed; one of first_repeats, fewest")
+    resolution = head.get("resolution", 0.0)
+    if isinstance(resolution, bool) or resolution != 0:
+        resolution = _number(path, "resolution", resolution, 0.0, 0.5,
+                             "a half-width of phi's interval")
+    bracket = _int(path, "bracket_repeats", head.get("bracket_repeats", 0), 0, repeats,
+                   " (at most study.repeats)")
+    return Design(tuple(sorted(set(levels))), confidence, first, repeats, budget, refine,
+                  step, float(resolution), bracket)
 
 
 def load(path: Path, engine: str | None = None, out: str | None = None,
