@@ -38,3 +38,14 @@ def test_the_window_narrows_with_delta_theta_and_designs_share_outcomes():
     first = [w.outcome(p, k) for k in range(16)]
     assert first == [bs.World(s, 0, 0).outcome(p, k) for k in range(16)]
     assert 10 <= first.count("slid") <= 16  # phi there is about 0.9
+
+
+def test_the_benchmark_runs_the_rules_and_previous_turns_them_off():
+    new, old = bs.Config(reps=1), bs.Config(reps=1, **bs.PREVIOUS)
+    assert (new.step, new.resolution, new.bracket_repeats) == ("fewest", 0.2, 5)
+    rng = np.random.default_rng([old.seed, 0, False])
+    world = bs.World(bs.random_surface("window", rng), 0, 0)
+    plain = sampling.replay(sampling.Design((0.4,), 0.8, 3, 16, 10 ** 6, True),
+                            bs.grid_points(), world.outcome)
+    assert bs.one_rep(old, "window", 0)["runs"] == plain.runs
+    assert bs.one_rep(new, "window", 0)["runs"] != plain.runs

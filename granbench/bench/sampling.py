@@ -145,6 +145,13 @@ class Config:
     max_runs: int = 10 ** 6
     refine: bool = True
     seed: int = 2024
+    step: str = "fewest"
+    resolution: float = 0.2
+    bracket_repeats: int = 5
+
+
+# the settings before step, resolution and bracket_repeats existed, for comparison
+PREVIOUS = {"step": "first_repeats", "resolution": 0.0, "bracket_repeats": 0}
 
 
 def one_rep(cfg: Config, family: str, rep: int) -> dict[str, Any]:
@@ -152,7 +159,8 @@ def one_rep(cfg: Config, family: str, rep: int) -> dict[str, Any]:
     surface = random_surface(family, rng)
     world = World(surface, rep, int(family == "island"))
     design = sampling.Design((cfg.level,), cfg.confidence, cfg.first_repeats, cfg.max_repeats,
-                             cfg.max_runs, cfg.refine)
+                             cfg.max_runs, cfg.refine, cfg.step, cfg.resolution,
+                             cfg.bracket_repeats)
     plan = sampling.replay(design, grid_points(), world.outcome)
     grid = full_grid(world, REPEATS)
     # a full grid spending what the adaptive design spent, spread evenly
@@ -258,7 +266,9 @@ def run(cfg: Config, log=print) -> tuple[dict[str, Any], list[dict[str, Any]]]:
             f"{s['adaptive']['rms_error_decades']:.3f}, grid "
             f"{s['grid']['rms_error_decades']:.3f}, same-runs grid "
             f"{s['grid_same_runs']['rms_error_decades']:.3f} decades; misses "
-            f"{s['rows_adaptive_misses_sliding']}/{s['rows_grid_finds_sliding']} rows")
+            f"{s['rows_adaptive_misses_sliding']}/{s['rows_grid_finds_sliding']} rows, "
+            f"{s['surfaces_adaptive_misses_all_sliding']}/{s['surfaces_grid_finds_sliding']} "
+            "surfaces")
     doc["wall_s"] = time.perf_counter() - t0
     return doc, rows
 
@@ -281,13 +291,16 @@ def write(out, doc: dict[str, Any], rows: list[dict[str, Any]]) -> list:
 
 def main(reps: int, out, log=print, budget_ratio: float = 3.0) -> int:
     """The unconstrained design (it stops when every point is decided or capped) and the same
-    design held to a budget of the full grid's runs / `budget_ratio`."""
-    free = Config(reps=reps)
-    doc, rows = run(free, log)
+    design held to a budget of the full grid's runs / `budget_ratio`, each with the current
+    settings and with the `PREVIOUS` ones (no step, resolution or bracket_repeats rule)."""
     budget = int(len(grid_points()) * REPEATS / budget_ratio)
+    doc, rows = run(Config(reps=reps), log)
     log(f"with a budget of {budget} runs ({budget_ratio:g}x fewer than the grid):")
-    capped, _ = run(Config(reps=reps, max_runs=budget), log)
-    doc["budget_limited"] = capped
+    doc["budget_limited"], _ = run(Config(reps=reps, max_runs=budget), log)
+    log("previous settings " + ", ".join(f"{k} = {v}" for k, v in PREVIOUS.items()) + ":")
+    doc["previous"], _ = run(Config(reps=reps, **PREVIOUS), log)
+    log(f"previous settings with a budget of {budget} runs:")
+    doc["previous_budget_limited"], _ = run(Config(reps=reps, max_runs=budget, **PREVIOUS), log)
     for path in write(out, doc, rows):
         log(str(path))
     return 0
