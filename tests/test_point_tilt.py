@@ -49,7 +49,7 @@ def test_bad_input_names_the_field():
     from granbench.errors import InputError
 
     with pytest.raises(InputError) as exc:
-        catalog.params_for("point-tilt", {"theta_max_deg": "5"})
+        catalog.params_for("point-tilt", {"theta_start_deg": "10", "theta_max_deg": "5"})
     assert exc.value.field == "theta_max_deg" and "allowed: (10" in str(exc.value)
 
 

@@ -3,9 +3,9 @@ itself with the point-load test's own slope criterion.
 
 The layer is point-load's (same fields, same cache: scenes.point_load.prepare_layer), its
 surface disks, its 6 would-be loaded disks at mid-width and its slope fit likewise. Gravity
-turns at once to theta_start_deg, the layer rests as before a load (at least relax_s, then
-until KE per disk < relax_ke_ratio m g d, at most max_relax_s), then gravity turns at
-rate_deg_s with no load (the `point_load` case with force_rate 0 and tilt_rate_deg_s). theta_a
+is brought to theta_start_deg (default 0: the settled layer) as before a load, the layer rests
+(at least relax_s, then until KE per disk < relax_ke_ratio m g d, at most max_relax_s), then
+gravity turns at rate_deg_s with no load (the `point_load` case with force_rate 0 and tilt_rate_deg_s). theta_a
 is the angle at which the fitted surface slope has moved criterion_deg (0.05 deg, the
 point-load criterion) from its value at the end of the rest, interpolated between samples.
 
@@ -46,8 +46,11 @@ N_MARKED = 6  # point-load's default n_loaded: the same disks are left out of th
 
 @dataclass(frozen=True)
 class PointTiltParams(LayerParams):
-    theta_start_deg: float = param(10.0, "angle gravity turns to at once before the tilt",
-                                   unit="deg", lo=0.0, hi=60.0)
+    # 0: 4000-disk layers brought to 10 deg (approach and rest) had already moved 0.05-0.09
+    # deg, past the criterion, before a tilt from there began (LIGGGHTS, 4 packings)
+    theta_start_deg: float = param(0.0, "angle gravity is brought to (at approach_rate_deg_s) "
+                                   "and the layer rests at before the tilt", unit="deg",
+                                   lo=0.0, hi=60.0)
     rate_deg_s: float = param(10.0, "tilt rate", unit="deg/s", lo=0.01, hi=1000.0)
     theta_max_deg: float = param(40.0, "give up at this angle", unit="deg", lo=1.0, hi=89.0)
 
