@@ -5,9 +5,10 @@ The layer is point-load's (same fields, same cache: scenes.point_load.prepare_la
 surface disks, its 6 would-be loaded disks at mid-width and its slope fit likewise. Gravity
 is brought to theta_start_deg (default 0: the settled layer) as before a load, the layer rests
 (at least relax_s, then until KE per disk < relax_ke_ratio m g d, at most max_relax_s), then
-gravity turns at rate_deg_s with no load (the `point_load` case with force_rate 0 and tilt_rate_deg_s). theta_a
-is the angle at which the fitted surface slope has moved criterion_deg (0.05 deg, the
-point-load criterion) from its value at the end of the rest, interpolated between samples.
+gravity turns at rate_deg_s with no load (the `point_load` case with force_rate 0 and
+tilt_rate_deg_s). theta_a is the angle at which the fitted surface slope has moved
+criterion_deg (0.05 deg, the point-load criterion) from its value at the end of the rest,
+interpolated between samples.
 
 With that definition Delta-theta = theta_a - theta is the distance to the angle at which the
 same criterion fires with no load: the point-load threshold must fall to 0 there. The summary
