@@ -298,6 +298,23 @@ def prepare_layer(engine: Engine, p: LayerParams, outdir: Path, timeout_s: float
     return SceneResult("point_bed", run, {"reused": False}, {"bed": bed, **tables})
 
 
+def layer_grains(p: LayerParams, bed: pd.DataFrame, n_loaded: int
+                 ) -> tuple[pd.DataFrame, list[int], list[int]]:
+    """The layer's surface disks, the n_loaded ones at mid-width (loaded, or left out of the
+    unloaded tilt's fit as well) and the ids the slope is fitted on (the rest)."""
+    surface = surface_grains(bed, p.lx, p.fit_bin_d * p.diameter_m)
+    load_ids = choose_load(surface, p.lx, n_loaded)
+    return surface, load_ids, [int(i) for i in surface.id if int(i) not in set(load_ids)]
+
+
+def moved_before_start(series: pd.DataFrame) -> float:
+    """How far the slope moved [deg] from the series' first row (gravity at 0, before the
+    approach and the rest) to t = 0 (the load or the tilt starts); 0 without a rest row."""
+    rest = series[series.time < 0]
+    start = series[series.time >= 0].sort_values("time").iloc[0]
+    return float(start.slope_deg - rest.slope_deg.iloc[0]) if len(rest) else 0.0
+
+
 def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
                    timeout_s: float = 3600.0, prepared: SceneResult | None = None,
                    nprocs: int = 1) -> SceneResult:
@@ -311,9 +328,7 @@ def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
     if not prepared.run.ok:
         return prepared
     bed = prepared.tables["bed"]
-    surface = surface_grains(bed, p.lx, p.fit_bin_d * p.diameter_m)
-    load_ids = choose_load(surface, p.lx, p.n_loaded)
-    fit_ids = [int(i) for i in surface.id if int(i) not in set(load_ids)]
+    surface, load_ids, fit_ids = layer_grains(p, bed, p.n_loaded)
     ctx = load_context(p, bed, load_ids, fit_ids)
     run, tables = run_case(engine, "point_load", ctx, outdir / "load", timeout_s, nprocs,
                            params=dataclasses.asdict(p), inputs={"grains": bed})
@@ -325,7 +340,7 @@ def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
     start = series[series.time >= 0].sort_values("time").iloc[0]
     m_g_d = float(disk_mass(p.diameter_m / 2, p)) * GRAVITY * p.diameter_m
     ke_start = float(start.ke) / len(bed) / m_g_d
-    moved = float(start.slope_deg - rest.slope_deg.iloc[0]) if len(rest) else 0.0
+    moved = moved_before_start(series)
     approach_s = ctx["approach_steps"] * p.dt
     summary = {"threshold_force_N": f_c, "p_star": float(p.p_star_of(f_c)),
                "theta_deg": p.theta_deg, "delta_theta_deg": p.delta_theta_deg,

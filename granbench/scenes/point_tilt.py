@@ -33,12 +33,12 @@ from granbench.pipeline import run_case
 from granbench.scenes.crossing import first_crossing
 from granbench.scenes.point_load import (
     LayerParams,
-    choose_load,
     contract_series,
+    layer_grains,
+    moved_before_start,
     prepare_layer,
     slope_change,
     stage_context,
-    surface_grains,
 )
 from granbench.scenes.run import SceneResult
 
@@ -88,9 +88,7 @@ def run_point_tilt(engine: Engine, p: PointTiltParams, outdir: Path,
     if not prepared.run.ok:
         return prepared
     bed = prepared.tables["bed"]
-    surface = surface_grains(bed, p.lx, p.fit_bin_d * p.diameter_m)
-    marked = choose_load(surface, p.lx, N_MARKED)
-    fit_ids = [int(i) for i in surface.id if int(i) not in set(marked)]
+    surface, marked, fit_ids = layer_grains(p, bed, N_MARKED)
     duration = (p.theta_max_deg - p.theta_start_deg) / p.rate_deg_s
     ctx = stage_context(p, bed, marked, fit_ids, p.theta_start_deg, duration, 0.0,
                         p.rate_deg_s)
@@ -100,9 +98,7 @@ def run_point_tilt(engine: Engine, p: PointTiltParams, outdir: Path,
         return SceneResult("point-tilt", run)
     series = contract_series(tables["series"])
     t_c = crossing_time(series, p.criterion_deg)
-    rest = series[series.time < 0]
-    start = series[series.time >= 0].sort_values("time").iloc[0]
-    moved = float(start.slope_deg - rest.slope_deg.iloc[0]) if len(rest) else 0.0
+    moved = moved_before_start(series)
     theta_a = p.theta_start_deg + p.rate_deg_s * t_c
     summary: dict[str, Any] = {
         "theta_a_deg": float(theta_a), "n_disks": len(bed), "n_surface": len(surface),
