@@ -17,6 +17,8 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
+from granbench.bench.harness import TINY_SLIDER_FIXED
+
 BASE = """[study]
 name = "fuzz"
 scene = "slider"
@@ -25,17 +27,7 @@ repeats = 2
 theta_a = 28.0
 out = "OUT"
 
-[fixed]
-length_d = 12.0
-width_d = 8.0
-depth_d = 3.0
-diameter_m = 6.0e-3
-young_pa = 5.0e6
-sigma_star = 9.0
-shallow_ok = true
-l_star = 6.0
-max_time_s = 0.3
-
+""" + TINY_SLIDER_FIXED + """
 [grid]
 delta_theta_deg = [3.0, 4.0]
 p_star = [0.2, 5.0]

@@ -15,14 +15,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]  # the checkout whose granbench is measured
 
-STUDY = """[study]
-name = "faults"
-scene = "slider"
-engine = "{engine}"
-repeats = 2
-theta_a = 28.0
-
-[fixed]
+# the small slider study the fault and fuzz benchmarks run (reference engine: seconds)
+TINY_SLIDER_FIXED = """[fixed]
 length_d = 12.0
 width_d = 8.0
 depth_d = 3.0
@@ -32,7 +26,15 @@ sigma_star = 9.0
 shallow_ok = true
 l_star = 6.0
 max_time_s = 0.3
+"""
+STUDY = """[study]
+name = "faults"
+scene = "slider"
+engine = "{engine}"
+repeats = 2
+theta_a = 28.0
 
+""" + TINY_SLIDER_FIXED + """
 [grid]
 delta_theta_deg = {deltas}
 p_star = [0.2, 5.0]
