@@ -34,6 +34,17 @@ def test_crossing_time_interpolates_the_first_crossing_after_the_rest():
     assert math.isnan(pt.crossing_time(s.iloc[:3], 0.05))
 
 
+def test_the_rest_is_measured_from_the_arrival_at_theta():
+    """With a gradual approach the layer's elastic response to the tilt (rows -3 -> -1) is
+    not counted as movement during the rest (-1 -> 0); with gravity turned at once (one row
+    before t = 0) the whole change is the rest's."""
+    s = pd.DataFrame({"time": [-3.0, -1.0, 0.0, 1.0], "load": 0.0,
+                      "slope_deg": [0.0, 0.08, 0.10, 0.5]})
+    assert pl.moved_during_rest(s) == pytest.approx(0.02)
+    assert pl.moved_before_start(s) == pytest.approx(0.10)
+    assert pl.moved_during_rest(s.drop(index=1)) == pytest.approx(0.10)
+
+
 def test_area_fraction_of_a_square_lattice():
     r, n = 0.5, 10  # unit cells, 10 x 10 disks of radius 0.5 touching: pi / 4
     xs, zs = np.meshgrid(np.arange(n) + 0.5, np.arange(n) + 0.5)
@@ -51,6 +62,9 @@ def test_bad_input_names_the_field():
     with pytest.raises(InputError) as exc:
         catalog.params_for("point-tilt", {"theta_start_deg": "10", "theta_max_deg": "5"})
     assert exc.value.field == "theta_max_deg" and "allowed: (10" in str(exc.value)
+    with pytest.raises(InputError) as exc:  # the flow angle cannot come before the criterion
+        catalog.params_for("point-tilt", {"flow_deg": "0.01"})
+    assert exc.value.field == "flow_deg" and "allowed: [0.05, 20]" in str(exc.value)
 
 
 def _engine(name: str):
@@ -63,37 +77,42 @@ def _engine(name: str):
 @pytest.mark.parametrize("name", ENGINES)
 def test_the_layer_tilts_to_its_own_avalanche_angle(name, tmp_path, monkeypatch):
     """Gravity turns from 0 to theta_start, the layer rests, then gravity turns at the rate
-    until the fitted slope moved 0.05 deg: theta_a lies between theta_start and theta_max,
-    the run stopped at the first sample past the criterion, and the slope had not moved by
-    the criterion when the tilt began (measured on these 300-disk layers: 0.01-0.05 deg)."""
+    until the fitted slope moved flow_deg (it flows): theta_a lies between theta_start and
+    theta_max, the 0.05 deg criterion fired first (theta_creep <= theta_a), the run stopped
+    at the first sample past flow_deg, and the slope had not moved by the criterion when the
+    tilt began (measured on these 300-disk layers: 0.01-0.05 deg)."""
     monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))
-    p = validate(pt.PointTiltParams(**SMALL))
+    p = validate(pt.PointTiltParams(**SMALL, rate_deg_s=20.0))
     r = pt.run_point_tilt(_engine(name), p, tmp_path / name, timeout_s=300)
     assert r.run.ok, r.run.message + "\n" + r.run.log_tail
     s = r.summary
     print(name, s)
-    assert p.theta_start_deg < s["theta_a_deg"] < p.theta_max_deg, s
+    assert p.theta_start_deg < s["theta_creep_deg"] <= s["theta_a_deg"] < p.theta_max_deg, s
     assert s["outcome"] in ("avalanche", "bed_failed")
     assert (s["outcome"] == "bed_failed") == (abs(s["rest_slope_change_deg"]) > 0.05)
     series = r.tables["series"]
     after = series[series.time >= 0]
     dev = (after.slope_deg - after.slope_deg.iloc[0]).abs().to_numpy()
-    assert dev[-1] > p.criterion_deg and (dev[:-1] <= p.criterion_deg).all()
+    assert dev[-1] > p.flow_deg and (dev[:-1] <= p.flow_deg).all()
     assert 0.70 < s["packing_fraction"] < 0.92  # disordered disks: ~0.8
 
 
 @pytest.mark.parametrize("name", ENGINES)
 def test_a_layer_tilted_beyond_its_avalanche_angle_is_bed_failed(name, tmp_path, monkeypatch):
     """theta_a given as 60 deg, Delta-theta 5: the approach to 55 deg makes the layer flow
-    before any load, so the run is bed_failed and has no threshold (P* of the layer's slope
-    criterion would otherwise be read as a threshold)."""
+    before any load (on the reference the heap then rests against the wall by t = 0), so the
+    run is bed_failed and has no threshold (P* of the layer's slope criterion would otherwise
+    be read as a threshold). Every engine writes the slope on arrival at theta (the second
+    row before t = 0)."""
     monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))
     p = validate(pl.PointLoadParams(**SMALL, p_star_rate=50.0, theta_a_deg=60.0,
                                     delta_theta_deg=5.0, approach_rate_deg_s=50.0))
     r = pl.run_point_load(_engine(name), p, tmp_path / name, timeout_s=300)
     assert r.run.ok, r.run.message + "\n" + r.run.log_tail
     s = r.summary
-    assert s["outcome"] == "bed_failed" and abs(s["relax_slope_change_deg"]) > 1.0, s
+    before = r.tables["series"].query("time < 0").sort_values("time")
+    assert len(before) == 2 and before.time.iloc[1] == pytest.approx(-s["relax_s"], rel=1e-6)
+    assert s["outcome"] == "bed_failed" and abs(s["relax_slope_change_deg"]) > p.flow_deg, s
     assert math.isnan(s["p_star_threshold"])
 
 

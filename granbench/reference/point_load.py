@@ -130,6 +130,7 @@ def run_load(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd
             if reason:
                 return Outcome("unstable", f"during the approach: {reason}", k), {}
         sim.gravity = g_vec
+    arrived = (slope(), translational_ke(sim))  # on arrival at theta, before the rest
     s = 0
     for s in range(1, relax + 1):
         reason = _advance(sim, every)
@@ -140,6 +141,7 @@ def run_load(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd
     s0 = slope()
     before = s + approach
     rows = (([(-before * dt, 0.0, *tilted)] if before else [])
+            + ([(-s * dt, 0.0, *arrived)] if approach > 0 and s > 0 else [])
             + [(0.0, 0.0, s0, translational_ke(sim))])
     tilt_rate = float(ctx.get("tilt_rate_deg_s", 0.0))
     if tilt_rate > 0.0:  # the layer's own tilt: gravity turns at tilt_rate from t = 0

@@ -15,14 +15,18 @@ P* = P / (rho g d) = F_total / (n_loaded d t rho g d).
 Flow (run_point_load): `point_bed` pours a loose cloud (packing.loose_cloud, dim=2) onto
 the base and settles it (cached like scenes.run.prepare_bed); granbench picks the surface
 grains (the top grain, highest z + r, of each column bin of width fit_bin_d d) and the
-n_loaded consecutive ones nearest mid-width; `point_load` turns gravity to theta at once,
-relaxes (at least relax_s, then until the KE per disk < relax_ke_ratio m g d as the bed's
-settling, at most max_relax_s: a fixed rest left 4000 disks creeping, KE ~ 1e-2 m g d per disk
-after 0.2 s and the slope moving 0.05 deg in 7 ms with no load at all), then pushes each
-loaded grain along the tilted gravity with F(t) = force_rate t, sampling (time, load,
-slope_deg, ke) every sample_every steps, and stops once |slope_deg - slope_deg(t = 0)| >
-criterion_deg. The series starts with one row at time -(rest length): the slope when gravity
-turned.
+n_loaded consecutive ones nearest mid-width; `point_load` brings gravity to theta (at
+approach_rate_deg_s, or at once), relaxes (at least relax_s, then until the KE per disk <
+relax_ke_ratio m g d as the bed's settling, at most max_relax_s: a fixed rest left 4000
+disks creeping, KE ~ 1e-2 m g d per disk after 0.2 s and the slope moving 0.05 deg in 7 ms
+with no load at all), then pushes each loaded grain along the tilted gravity with
+F(t) = force_rate t, sampling (time, load, slope_deg, ke) every sample_every steps, and
+stops once |slope_deg - slope_deg(t = 0)| > criterion_deg. Rows before t = 0: the slope
+when gravity began to turn (time -(approach + rest)) and, after a gradual approach, the
+slope on arrival at theta (time -rest). Outcome
+`bed_failed`: before any load, the slope moved by criterion_deg during the rest at theta,
+or by flow_deg since gravity began to turn (it flowed on the way: a layer tilted past its
+angle in a walled box flows to the wall and may be at rest again by t = 0).
 Slope: the least-squares line z = a + b x through the centres of the surface grains except
 the loaded ones (they are pushed in by definition), slope_deg = atan(b) in degrees, box frame
 (the offset theta drops out of the change).
@@ -87,6 +91,12 @@ class LayerParams(GrainParams):
                                  unit="deg", lo=1e-5, hi=10.0)
     sample_every_s: float = param(1e-3, "series sampling and early-stop check", unit="s",
                                   lo=1e-6, hi=1.0)
+    # a 4000-disk layer tilted at 10 deg/s (LIGGGHTS) creeps: its slope moves 0.002-0.005 deg
+    # per deg of tilt, by 0.05 deg at ~9 deg, 0.5 deg at 18, 1 deg at 19.7, where its kinetic
+    # energy rises tenfold per deg: it flows
+    flow_deg: float = param(1.0, "the layer flows (avalanches) once its slope moved this much: "
+                            "point-tilt's theta_a; a load run whose layer moved this much "
+                            "before the load is bed_failed", unit="deg", lo=1e-5, hi=20.0)
 
     @property
     def lx(self) -> float:
@@ -100,6 +110,9 @@ class LayerParams(GrainParams):
         if self.max_relax_s < self.relax_s:
             raise InputError("max_relax_s", f"{self.max_relax_s!r} is below relax_s = "
                              f"{self.relax_s!r}; allowed: >= relax_s")
+        if self.flow_deg < self.criterion_deg:
+            raise InputError("flow_deg", f"{self.flow_deg!r} is below criterion_deg "
+                             f"({self.criterion_deg:g}); allowed: [{self.criterion_deg:g}, 20] deg")
         if self.n_disks < 2 * self.width_d:  # fewer than two layers: no free surface
             raise InputError("n_disks", f"{self.n_disks} disks cannot cover a "
                              f"{self.width_d:g} d box twice; allowed: >= {2 * self.width_d:g}")
@@ -310,9 +323,20 @@ def layer_grains(p: LayerParams, bed: pd.DataFrame, n_loaded: int
 def moved_before_start(series: pd.DataFrame) -> float:
     """How far the slope moved [deg] from the series' first row (gravity at 0, before the
     approach and the rest) to t = 0 (the load or the tilt starts); 0 without a rest row."""
-    rest = series[series.time < 0]
+    rest = series[series.time < 0].sort_values("time")
     start = series[series.time >= 0].sort_values("time").iloc[0]
     return float(start.slope_deg - rest.slope_deg.iloc[0]) if len(rest) else 0.0
+
+
+def moved_during_rest(series: pd.DataFrame) -> float:
+    """How far the slope moved [deg] while the layer rested at theta: from the arrival row
+    (the second row before t = 0, written when gravity was brought to theta gradually) to
+    t = 0; with gravity turned at once (one row before t = 0), from that row. The layer's
+    elastic response to the tilt itself (0.002-0.005 deg per deg of tilt on the default
+    4000-disk layer, LIGGGHTS) is in the approach, not in the rest."""
+    rest = series[series.time < 0].sort_values("time")
+    start = series[series.time >= 0].sort_values("time").iloc[0]
+    return float(start.slope_deg - rest.slope_deg.iloc[-1]) if len(rest) else 0.0
 
 
 def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
@@ -341,6 +365,8 @@ def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
     m_g_d = float(disk_mass(p.diameter_m / 2, p)) * GRAVITY * p.diameter_m
     ke_start = float(start.ke) / len(bed) / m_g_d
     moved = moved_before_start(series)
+    resting = moved_during_rest(series)
+    failed = abs(resting) > p.criterion_deg or abs(moved) > p.flow_deg
     approach_s = ctx["approach_steps"] * p.dt
     summary = {"threshold_force_N": f_c, "p_star": float(p.p_star_of(f_c)),
                "theta_deg": p.theta_deg, "delta_theta_deg": p.delta_theta_deg,
@@ -352,12 +378,12 @@ def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
                "approach_s": approach_s,
                "relax_s": float(-rest.time.min()) - approach_s if len(rest) else 0.0,
                "ke_start_ratio": ke_start, "relaxed": ke_start < p.relax_ke_ratio,
-               "relax_slope_change_deg": moved,
-               # a slope that moved by the criterion during the rest, before any load, had
-               # failed by itself: its threshold says nothing about the load
-               "outcome": ("bed_failed" if abs(moved) > p.criterion_deg else
-                           "destabilized" if np.isfinite(f_c) else "stable"),
-               "p_star_threshold": (float(p.p_star_of(f_c)) if abs(moved) <= p.criterion_deg
-                                    else math.nan)}
+               "relax_slope_change_deg": moved, "rest_slope_change_deg": resting,
+               # a slope that moved by the criterion while it rested at theta, or flowed on
+               # the way there, before any load, had failed by itself: its threshold says
+               # nothing about the load
+               "outcome": "bed_failed" if failed else ("destabilized" if np.isfinite(f_c)
+                                                       else "stable"),
+               "p_star_threshold": math.nan if failed else float(p.p_star_of(f_c))}
     series = series.assign(p_star=p.p_star_of(series.load.to_numpy()))
     return SceneResult("point_load", run, summary, {"series": series, "bed": bed})

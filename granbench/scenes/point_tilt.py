@@ -1,19 +1,23 @@
 """Scene `point-tilt` (2D): the avalanche angle of a point-load layer, measured on the layer
-itself with the point-load test's own slope criterion.
+itself.
 
 The layer is point-load's (same fields, same cache: scenes.point_load.prepare_layer), its
 surface disks, its 6 would-be loaded disks at mid-width and its slope fit likewise. Gravity
 is brought to theta_start_deg (default 0: the settled layer) as before a load, the layer rests
 (at least relax_s, then until KE per disk < relax_ke_ratio m g d, at most max_relax_s), then
 gravity turns at rate_deg_s with no load (the `point_load` case with force_rate 0 and
-tilt_rate_deg_s). theta_a is the angle at which the fitted surface slope has moved
-criterion_deg (0.05 deg, the point-load criterion) from its value at the end of the rest,
-interpolated between samples.
+tilt_rate_deg_s) until the fitted surface slope has moved flow_deg (1 deg) from its value at
+the end of the rest: theta_a, the angle at which the layer flows, interpolated between
+samples. The angle at which it had moved the point-load criterion (0.05 deg) is reported as
+theta_creep_deg: the layers creep long before they flow (default 4000-disk layer, LIGGGHTS:
+0.05 deg at ~9 deg, 1 deg at ~20 deg, where the kinetic energy rises tenfold per degree), so
+the criterion alone would put "theta_a" at the onset of creep, 10 deg below the avalanche.
 
-With that definition Delta-theta = theta_a - theta is the distance to the angle at which the
-same criterion fires with no load: the point-load threshold must fall to 0 there. The summary
-also reports the layer's packing (area) fraction under its surface and how far the slope
-moved during the rest at theta_start (a layer that already moved then is `bed_failed`).
+Delta-theta = theta_a - theta is then the paper's distance to the avalanche angle, and the
+load runs measure the 0.05 deg criterion from the slope at load start, after the rest. The
+summary also reports the layer's packing (area) fraction under its surface and how far the
+slope moved during the rest at theta_start (a layer that already moved then is
+`bed_failed`).
 """
 
 from __future__ import annotations
@@ -90,18 +94,19 @@ def run_point_tilt(engine: Engine, p: PointTiltParams, outdir: Path,
     bed = prepared.tables["bed"]
     surface, marked, fit_ids = layer_grains(p, bed, N_MARKED)
     duration = (p.theta_max_deg - p.theta_start_deg) / p.rate_deg_s
-    ctx = stage_context(p, bed, marked, fit_ids, p.theta_start_deg, duration, 0.0,
-                        p.rate_deg_s)
+    ctx = {**stage_context(p, bed, marked, fit_ids, p.theta_start_deg, duration, 0.0,
+                           p.rate_deg_s), "criterion_deg": p.flow_deg}  # run until it flows
     run, tables = run_case(engine, "point_load", ctx, outdir / "tilt", timeout_s, nprocs,
                            params=dataclasses.asdict(p), inputs={"grains": bed})
     if not run.ok:
         return SceneResult("point-tilt", run)
     series = contract_series(tables["series"])
-    t_c = crossing_time(series, p.criterion_deg)
+    t_flow, t_creep = crossing_time(series, p.flow_deg), crossing_time(series, p.criterion_deg)
     moved = moved_before_start(series)
-    theta_a = p.theta_start_deg + p.rate_deg_s * t_c
+    theta_a = p.theta_start_deg + p.rate_deg_s * t_flow
     summary: dict[str, Any] = {
         "theta_a_deg": float(theta_a), "n_disks": len(bed), "n_surface": len(surface),
+        "theta_creep_deg": float(p.theta_start_deg + p.rate_deg_s * t_creep),
         "packing_fraction": area_fraction(bed, p.lx, surface),
         "rest_slope_change_deg": moved,
         "outcome": ("bed_failed" if abs(moved) > p.criterion_deg else

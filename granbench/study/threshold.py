@@ -50,10 +50,14 @@ def layers(tilts: pd.DataFrame) -> dict[str, Any]:
     lo, hi = t_interval(theta.to_numpy())
     phi = ok.packing_fraction.astype(float) if "packing_fraction" in ok else pd.Series([])
     failed = int((ok.outcome == "bed_failed").sum()) if "outcome" in ok else 0
+    # where the 0.05 deg criterion fired with no load, before the layer flowed (theta_a)
+    creep = (ok.theta_creep_deg.astype(float).dropna() if "theta_creep_deg" in ok
+             else pd.Series([], dtype=float))
     return {"packings": int(len(theta)), "theta_a_deg": float(theta.mean()) if len(theta)
             else math.nan, "theta_a_sd": float(theta.std(ddof=1)) if len(theta) > 1 else
             math.nan, "lo": lo, "hi": hi, "packing_fraction": float(phi.mean()) if len(phi)
-            else math.nan, "bed_failed": failed}
+            else math.nan, "bed_failed": failed,
+            "theta_creep_deg": float(creep.mean()) if len(creep) else math.nan}
 
 
 def point_findings(runs: pd.DataFrame, tilts: pd.DataFrame) -> dict[str, Any]:
@@ -94,7 +98,9 @@ def point_lines(f: dict[str, Any]) -> list[str]:
         out.append(f"layers (point-tilt): theta_a {num(la['theta_a_deg'], '.2f')} deg "
                    f"[{num(la['lo'], '.2f')}, {num(la['hi'], '.2f')}], sd "
                    f"{num(la['theta_a_sd'], '.2f')} over {la['packings']} packings; area "
-                   f"fraction {num(la['packing_fraction'])}")
+                   f"fraction {num(la['packing_fraction'])}; the 0.05 deg criterion fired "
+                   f"with no load at {num(la.get('theta_creep_deg', math.nan), '.2f')} deg "
+                   "(creep)")
     else:
         out.append(f"theta_a fixed by the study file: {f.get('theta_a')} deg")
     out.append("threshold P* per Delta-theta (mean, 95 % t interval over packings):")
