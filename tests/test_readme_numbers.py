@@ -1,0 +1,68 @@
+"""The numbers the README quotes are the numbers in the files they come from: each is formatted
+here from its results file or committed findings and must appear in README.md verbatim. A
+study that grows, a benchmark rerun or a default change that moves a number fails here until
+the README is updated (`make paper-report` rebuilds the findings files first)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+README = (ROOT / "README.md").read_text()
+
+
+def _json(rel: str) -> dict:
+    return json.loads((ROOT / rel).read_text())
+
+
+def _interval(x: float, lo: float, hi: float, fmt: str) -> str:
+    return f"{x:{fmt}} [{lo:{fmt}}, {hi:{fmt}}]"
+
+
+def _calibration() -> list[str]:
+    c = pd.read_csv(ROOT / "bench/results/calibration-rolling.csv")
+    g = c[c.status == "ok"].groupby(["length_d", "width_d"]).agg(
+        theta=("theta_a_deg", "mean"), sd=("theta_a_deg", "std"),
+        phi_lo=("packing_fraction", "min"), phi_hi=("packing_fraction", "max"))
+    means = g.theta.round(1)
+    phi = c[c.status == "ok"].groupby(["length_d", "width_d"]).packing_fraction.mean()
+    return [f"theta_a {means.min():.1f}-{means.max():.1f} deg",
+            " / ".join(f"{s:.2f}" for s in g.sd),
+            f"packing fraction\n  {phi.min():.3f}-{phi.max():.3f}"]
+
+
+def _sampling() -> list[str]:
+    fam = {f["family"]: f for f in _json("bench/results/sampling.json")["families"]}
+    return [f"{fam['window']['run_ratio_mean']:.1f}x (wide window",
+            f"{fam['island']['run_ratio_mean']:.1f}x (islands)"]
+
+
+def _drag() -> list[str]:
+    f = _json("docs/drag/findings.json")
+    m, e, t, c = f["minimum"], f["ends"], f["track"], f["counts"]
+    return [_interval(m["p_star_min"], m["lo"], m["hi"], ".2f"),
+            f"lowest mean mu {e['mu_lowest']:.3f}",
+            f"+{e['excess_light']:.3f} at P* = {e['p_star_light']:g} (p {e['p_light_higher']:.1g})",
+            f"+{e['excess_heavy']:.2f} at P* = {e['p_star_heavy']:g} (p {e['p_heavy_higher']:.1g})",
+            _interval(t["ratio"], t["lo"], t["hi"], ".3g") + " P* d",
+            f"{c['runs']} of 48 runs", f"{c['engine_hours']:.1f} engine-hours",
+            f"{c['undecided']} of {c['runs']} runs"]
+
+
+def _fig3a() -> list[str]:
+    f = _json("docs/paper-fig3a/findings.json")
+    t, c = f["track"], f["counts"]
+    return [f"decided runs: {c['n']} of {c['n'] + c['undecided'] + c['bed_failed'] + c['failed']}",
+            f"tracks {t['ratio']:.3f} [{t['lo']:.3f}, {t['hi']:.3f}] P* d",
+            f"{c['bed_failed']} runs with those of Delta-theta 1"]
+
+
+@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _fig3a],
+                         ids=["calibration", "sampling", "drag", "paper-fig3a"])
+def test_the_readme_quotes_the_results_files(source):
+    missing = [s for s in source() if s not in README]
+    assert not missing, f"README.md does not quote (stale?): {missing}"
