@@ -45,8 +45,8 @@ fig3a-report:
 	$(PYTHON) -m granbench report data/paper-fig3a
 	mkdir -p docs/paper-fig3a
 	cp data/paper-fig3a/report/diagram.png data/paper-fig3a/report/phi.csv docs/paper-fig3a/
-	$(PYTHON) -m granbench findings data/paper-fig3a --json docs/paper-fig3a/findings.json \
-	  > docs/paper-fig3a/findings.txt
+	$(PYTHON) -m granbench findings data/paper-fig3a --drag data/drag \
+	  --json docs/paper-fig3a/findings.json > docs/paper-fig3a/findings.txt
 
 drag-report:
 	$(PYTHON) -m granbench report data/drag

@@ -115,6 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     fd.add_argument("dir", type=Path)
     fd.add_argument("--slower", type=Path, metavar="DIR",
                     help="drag: the same study at a lower speed (the quasi-static check)")
+    fd.add_argument("--drag", type=Path, metavar="DIR",
+                    help="slider: a drag study of the same material, whose mu(P*) draws the "
+                    "Amontons-Coulomb line on the mobile bed")
     fd.add_argument("--json", type=Path, help="also write them as JSON")
 
     pk = sub.add_parser("pack", help="fold a study's records into DIR/records.jsonl.gz (the "
@@ -432,6 +435,14 @@ def cmd_findings(args) -> int:
             raise InputError("--slower", "is for drag studies only")
         f = from_study(root)
         print("\n".join(lines(f)))
+        if args.drag is not None:
+            from granbench.study import mobile_line
+
+            f["mobile_line"] = mobile_line.from_studies(root, _study_dir(args.drag),
+                                                        f["theta_a_deg"])
+            print("\n".join(mobile_line.mobile_lines(f["mobile_line"])))
+    if args.drag is not None and "mobile_line" not in f:
+        raise InputError("--drag", "is for slider studies only")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(f, indent=1, default=float))

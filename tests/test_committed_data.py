@@ -11,6 +11,7 @@ import pytest
 
 from granbench.study.analysis import sliding_probability
 from granbench.study.findings import from_study
+from granbench.study.mobile_line import from_studies
 from granbench.study.store import Store
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,7 +44,10 @@ def test_committed_study_rebuilds_its_findings_and_phi_table(study):
     assert (data / "records.jsonl.gz").exists(), "the study's records are committed packed"
     assert not (data / "records").is_dir() or not list((data / "records").glob("*.json")), \
         "loose records: run `granbench pack` before committing"
-    f = json.loads(json.dumps(from_study(data), default=float))
+    f = from_study(data)
+    if study == "paper-fig3a":  # `make fig3a-report`: with the drag study's mu(P*) line
+        f["mobile_line"] = from_studies(data, ROOT / "data" / "drag", f["theta_a_deg"])
+    f = json.loads(json.dumps(f, default=float))
     _close(f, json.loads((docs / "findings.json").read_text()))
     runs = Store(data).table("slider")
     phi = sliding_probability(runs, ["delta_theta_deg", "p_star"])
