@@ -159,3 +159,18 @@ def test_far_surface_is_off_the_plates_path_and_short_beds_are_refused():
     with pytest.raises(InputError, match="length_d"):
         validate(SliderParams(length_d=20.0, width_d=12.0, depth_d=8.0, sigma_star=30.0,
                               l_star=10.0))
+
+
+def test_slide_friction_recovers_a_coulomb_plate():
+    """x(t) of a plate with Coulomb friction 0.3 on a 25 deg slope (uniform acceleration
+    g (sin - 0.3 cos)) after a landing at rest: slide_friction gives 0.3 back; a plate that
+    never moved 0.5 d has none."""
+    from granbench.scenes.grains import GRAVITY
+    from granbench.scenes.slider import slide_friction
+
+    th, d = math.radians(25.0), 2.2e-3
+    t = np.linspace(0.0, 0.3, 61)
+    a = GRAVITY * (math.sin(th) - 0.3 * math.cos(th))
+    series = pd.DataFrame({"time": t, "x": 0.01 + 0.5 * a * t**2})
+    assert slide_friction(series, 25.0, d) == pytest.approx(0.3, abs=1e-9)
+    assert math.isnan(slide_friction(series.assign(x=0.01 + 1e-4 * t), 25.0, d))

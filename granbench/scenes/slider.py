@@ -261,6 +261,21 @@ def mark_far_surface(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> pd
     return bed.assign(surface=far)
 
 
+def slide_friction(series: pd.DataFrame, theta_deg: float, diameter_m: float) -> float:
+    """The plate's effective friction while it slid: tan theta - a / (g cos theta), with a the
+    down-slope acceleration of a quadratic fit of x(t) over the samples from where it had
+    moved 0.5 d (past the landing) to the last; NaN with fewer than 5 such samples. A plate
+    of constant Coulomb friction mu accelerates uniformly: this is its mu."""
+    s = series.sort_values("time")
+    x, t = s.x.to_numpy(float), s.time.to_numpy(float)
+    moving = (x - x[0]) > 0.5 * diameter_m if len(x) else np.zeros(0, bool)
+    if moving.sum() < 5:
+        return math.nan
+    accel = 2.0 * float(np.polyfit(t[moving], x[moving], 2)[0])
+    th = math.radians(theta_deg)
+    return math.tan(th) - accel / (GRAVITY * math.cos(th))
+
+
 def slider_outcome(series: pd.DataFrame, p: SliderParams, surface_z: float
                    ) -> dict[str, Any]:
     """The outcome (module docstring: slid, stopped, undecided or bed_failed), the distance [m]
@@ -281,6 +296,8 @@ def slider_outcome(series: pd.DataFrame, p: SliderParams, surface_z: float
     else:
         outcome = "stopped"
     return {"outcome": outcome, "distance_m": dist, "bed_disp_d": bed_disp / d,
+            "mu_slide": (slide_friction(s, p.theta_deg, d) if outcome == "slid"
+                         else math.nan),
             "distance_d": dist / p.diameter_m, "track_depth_m": max(0.0, surface_z - sole),
             "theta_deg": p.theta_deg, "p_star": p.p_star, "sigma_star": p.sigma_star,
             "delta_theta_deg": p.delta_theta_deg}
