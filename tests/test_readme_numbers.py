@@ -6,6 +6,7 @@ the README is updated (`make paper-report` rebuilds the findings files first).""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pandas as pd
@@ -56,7 +57,13 @@ def _drag() -> list[str]:
 def _fig3a() -> list[str]:
     f = _json("docs/paper-fig3a/findings.json")
     t, c = f["track"], f["counts"]
-    return [f"decided runs: {c['n']} of {c['n'] + c['undecided'] + c['bed_failed'] + c['failed']}",
+    m = f["mobile_line"]
+    dt = [r["delta_theta_c_deg"] for r in m["rows"] if math.isfinite(r["delta_theta_c_deg"])]
+    slide = pd.read_csv(ROOT / "bench/results/plate-slide.csv").groupby("p_star").mu_slide.mean()
+    return [f"{m['agree']} of {m['runs']} decided runs fall on the side it",
+            f"Delta-theta {min(dt):.1f}-{max(dt):.2g} deg",
+            f"is {slide.min():.2f}-{slide.max():.2f} per P*",
+            f"decided runs: {c['n']} of {c['n'] + c['undecided'] + c['bed_failed'] + c['failed']}",
             f"tracks {t['ratio']:.3f} [{t['lo']:.3f}, {t['hi']:.3f}] P* d",
             f"{c['bed_failed']} runs with those of Delta-theta 1"]
 
