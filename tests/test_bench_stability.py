@@ -26,11 +26,12 @@ import pytest
 from granbench import contact
 from granbench.bench import overhead, probes, stability, theory
 from granbench.bench.__main__ import main
+from granbench.engines import ENGINES as NAMES
 from granbench.engines import get_engine
 
 ENGINES = [pytest.param(name, marks=pytest.mark.skipif(get_engine(name).find() is None,
                                                        reason=f"{name} not installed"))
-           for name in ("liggghts", "yade", "reference")]
+           for name in NAMES]
 _SWEEPS: dict[tuple[str, str], dict] = {}
 
 

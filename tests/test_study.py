@@ -13,6 +13,7 @@ import h5py
 import pandas as pd
 import pytest
 
+from granbench.engines import ENGINES
 from granbench.errors import InputError
 from granbench.study import execute, spec
 from granbench.study.analysis import wilson
@@ -168,7 +169,7 @@ MULTI = TINY.replace('engine = "liggghts"', 'engines = ["liggghts", "yade"]')
     (('engines = ["liggghts", "yade"]', 'engines = "yade"'),
      "s.toml: study.engines: expected a non-empty list of engine names"),
     (('engines = ["liggghts", "yade"]', 'engines = ["liggghts", "abaqus"]'),
-     "s.toml: study.engines: 'abaqus' is not allowed; one of liggghts, yade, reference"),
+     "s.toml: study.engines: 'abaqus' is not allowed; one of " + ", ".join(ENGINES)),
     (('engines = ["liggghts", "yade"]', 'engines = ["yade", "liggghts", "yade"]'),
      "s.toml: study.engines: 'yade' is listed twice"),
 ])

@@ -36,10 +36,9 @@ from typing import Any
 
 import granbench
 from granbench.bench import accuracy, memory, overhead, report, scene_accuracy, stability
-from granbench.engines import get_engine
+from granbench.engines import ENGINES, get_engine
 from granbench.errors import GranbenchError, InputError
 
-ENGINES = ("liggghts", "yade", "reference")
 LONG_STEPS = 1_000_000
 LONG_SLOW = 100_000
 DEFAULT_OUT = Path(granbench.__file__).resolve().parent.parent / "bench" / "results"

@@ -50,8 +50,8 @@ class Descriptor:
     @classmethod
     def load(cls, name: str) -> Descriptor:
         data = tomllib.loads((descriptors_dir() / f"{name}.toml").read_text())
-        known = {"name", "summary", "apt_package", "binary", "install", "serial", "parallel",
-                 "deck_name", "template_ext"}
+        known = {"name", "order", "summary", "apt_package", "binary", "install", "serial",
+                 "parallel", "deck_name", "template_ext"}
         return cls(
             name=data["name"], summary=data.get("summary", ""),
             apt_package=data.get("apt_package", ""), binary=data.get("binary", ""),
