@@ -1,7 +1,7 @@
 # granbench: make setup | demo | paper | compare | test | verify | bench | bench-all | lint
 PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
-ENGINE_PACKAGES = liggghts yade
+ENGINE_PACKAGES = liggghts yade lammps
 
 .PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report drag-report compare clean
 
@@ -13,6 +13,7 @@ engines:
 	@missing=""; \
 	command -v liggghts >/dev/null || missing="$$missing liggghts"; \
 	test -x /usr/bin/yade-double || missing="$$missing yade"; \
+	command -v lmp >/dev/null || missing="$$missing lammps"; \
 	command -v chromium >/dev/null || missing="$$missing chromium"; \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ]; then \

@@ -1,6 +1,6 @@
-"""The drag scene (a plate dragged at imposed velocity on a horizontal bed: mu(P*)) on the
-reference, LIGGGHTS and YADE: bad input, the imposed-velocity drive against Coulomb's law, and
-the scene end to end on one small case per engine.
+"""The drag scene (a plate dragged at imposed velocity on a horizontal bed: mu(P*)) on every
+engine (the registry's): bad input, the imposed-velocity drive against Coulomb's law, and the
+scene end to end on one small case per engine.
 
 The small case: an 8 x 6 d box, bed 3 d deep (~150 soft 6 mm grains), the slider scene's
 Sigma* = 9 plate at P* = 0.6, dragged at 0.2 sqrt(g d) over 0.5 d of start-up and 3 d of
@@ -8,7 +8,7 @@ measurement (0.44 s of drag). Fast and inertial (I = 0.26) to keep the file with
 the numbers it gives are not the paper's quasi-static mu, only the same case on every engine.
 
 One cache for the module: LIGGGHTS prepares the beds of seeds 0, 1, 2 (the spread over
-packings); the reference and YADE drag on LIGGGHTS' seed-0 bed, and every test reads the same
+packings); every other engine drags on LIGGGHTS' seed-0 bed, and every test reads the same
 runs (~2-3 min in all on 2 busy cores).
 """
 
@@ -24,7 +24,8 @@ import numpy as np
 import pytest
 
 from granbench import catalog
-from granbench.engines import liggghts, reference, yade
+from granbench.engines import ENGINES as NAMES
+from granbench.engines import get_engine
 from granbench.errors import InputError
 from granbench.reference import cases, particles
 from granbench.reference.contacts import ContactLaw, Material
@@ -33,7 +34,7 @@ from granbench.reference.simulation import Simulation
 from granbench.scenes import drag
 from granbench.scenes.run import bed_key, cache_dir, run_scene
 
-ENGINES = {"reference": reference.ENGINE, "liggghts": liggghts.ENGINE, "yade": yade.ENGINE}
+ENGINES = {name: get_engine(name) for name in NAMES}
 SMALL = dict(length_d=8.0, width_d=6.0, depth_d=3.0, diameter_m=6e-3, young_pa=5e6,
              sigma_star=9.0, p_star=0.6, speed_sqrt_gd=0.2, transient_d=0.5, measure_d=3.0,
              max_time_s=1.5, n_windows=3, lap_ok=True)
@@ -132,13 +133,14 @@ def _share_bed(p: drag.DragParams, source: str, target: str) -> None:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, int], Any]:
     """{(engine, seed): SceneResult} with wall times: LIGGGHTS on LIGGGHTS_SEEDS, each on the
-    bed it prepares, then the reference and YADE on LIGGGHTS' seed-0 bed (one cache: the
-    bed is reused; without LIGGGHTS the reference prepares its own)."""
+    bed it prepares, then every other engine on LIGGGHTS' seed-0 bed (one cache: the bed is
+    reused; without LIGGGHTS each prepares its own)."""
     root = tmp_path_factory.mktemp("drag")
     out: dict[tuple[str, int], Any] = {}
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("GRANBENCH_CACHE", str(root / "cache"))
-        jobs = [("liggghts", s) for s in LIGGGHTS_SEEDS] + [("reference", 0), ("yade", 0)]
+        jobs = [("liggghts", s) for s in LIGGGHTS_SEEDS] + [(n, 0) for n in ENGINES
+                                                             if n != "liggghts"]
         for name, seed in jobs:
             if not _installed(name):
                 continue
@@ -222,8 +224,8 @@ def test_engines_agree_within_the_spread_over_packings(runs: dict) -> None:
     lig = [runs[("liggghts", s)].summary["mu"] for s in LIGGGHTS_SEEDS]
     spread = statistics.stdev(lig)
     tol = max(spread, 0.1)
-    got = {name: runs[(name, 0)].summary["mu"] for name in ENGINES}
-    assert all(runs[(n, 0)].summary["bed_reused"] for n in ("reference", "yade"))
+    got = {name: runs[(name, 0)].summary["mu"] for name in ENGINES if (name, 0) in runs}
+    assert all(runs[(n, 0)].summary["bed_reused"] for n in got if n != "liggghts")
     for name, mu in got.items():
         assert abs(mu - got["liggghts"]) <= tol, (
             f"{name}: mu {mu:.3f} vs LIGGGHTS {got['liggghts']:.3f} on the same bed; "
