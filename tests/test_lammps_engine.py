@@ -183,3 +183,26 @@ def test_heavy_slider_stops_on_a_gentle_slope(shared: Path, tmp_path: Path) -> N
     # measured: 0.34 d, track 1.5 mm, the surface away from it crept 0.11 d
     check_heavy(s, series, p)
     assert 0.0 <= s["distance_d"] < 2.0 and 0.0 < s["track_depth_m"] < p.diameter_m
+
+
+# --- the speed benchmark's bookkeeping (a tiny bed: the figures come from the benchmark) ------
+
+@pytest.mark.lammps
+@no_lmp
+def test_engine_speed_counts_particle_steps_per_engine_cpu_second(tmp_path: Path,
+                                                                  monkeypatch) -> None:
+    import json
+
+    from granbench.bench import engine_speed
+
+    monkeypatch.setitem(engine_speed.SIZES, "quick", (200, 300))
+    out = tmp_path / "speed.json"
+    assert engine_speed.main(["--engine", "lammps", "--repeats", "2", "--out", str(out),
+                              "--work", str(tmp_path / "w")]) == 0
+    res = json.loads(out.read_text())
+    row = res["engines"]["lammps"]
+    assert [r["status"] for r in row["runs"]] == ["ok", "ok"]
+    cpu = sorted(r["cpu_s"] for r in row["runs"])
+    assert 0.0 < cpu[0] and row["cpu_s_median"] == pytest.approx(sum(cpu) / 2)
+    assert row["particle_steps_per_cpu_s"] == pytest.approx(200 * 300 / row["cpu_s_median"])
+    assert engine_speed.main(["--engine", "lammps", "--repeats", "0", "--out", str(out)]) == 2
