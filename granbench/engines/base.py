@@ -3,7 +3,7 @@
 An engine is one module here (granbench/engines/<name>.py) with a subclass of `Engine`, one
 descriptor file engines/<name>.toml (package, binary, version, launch lines) and its templates
 under templates/<name>/. Adding an engine touches nothing else: the registry in
-granbench/engines/__init__.py finds it by name.
+granbench/engines/__init__.py lists the descriptors and imports the module of the same name.
 
 A case (verification case or scene) gives the engine three things: its name (the template stem:
 templates/<engine>/<case>.<ext>.j2), a validated parameter dataclass, and a context dict of
