@@ -1,4 +1,5 @@
-"""Thermo blocks of a LIGGGHTS log (the format its engine core writes): a header line starting with 'Step' up to 'Loop time'.
+"""Thermo blocks of a LIGGGHTS log (the format its engine core writes): a header line
+starting with 'Step' up to 'Loop time'.
 
 Every `run` writes one block; the table concatenates them with a `block` column (0, 1, ...).
 Lines inside a block that are not rows of numbers (warnings, prints) are skipped.
