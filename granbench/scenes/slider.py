@@ -47,6 +47,7 @@ from granbench.errors import InputError
 from granbench.params import param
 from granbench.scenes.bed import BedParams
 from granbench.scenes.grains import GRAVITY
+from granbench.scenes.rest import rest_keys
 
 
 class PlateSize:
@@ -239,7 +240,7 @@ def slider_context(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> dict
         "ke_max": (len(bed) * m_g + p.mass_kg) * v_free**2 + 1e-300,
         "box_lo": [-d if walls else -1e9, -d if walls else -1e9, -d],
         "box_hi": [p.lx + d if walls else 1e9, p.ly + d if walls else 1e9, lz + 50 * d],
-        "grains_file": "grains.txt", "slider_file": "slider.txt",
+        "grains_file": "grains.txt", "slider_file": "slider.txt", **rest_keys(p, len(bed)),
     }
 
 

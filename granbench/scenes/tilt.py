@@ -22,6 +22,7 @@ from granbench.params import param
 from granbench.scenes.bed import BedParams
 from granbench.scenes.crossing import first_crossing
 from granbench.scenes.grains import GRAVITY
+from granbench.scenes.rest import rest_keys
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,7 @@ def tilt_context(p: TiltParams, bed: pd.DataFrame) -> dict[str, Any]:
         "avalanche_disp": p.avalanche_disp_d * d,
         # an avalanche of the whole bed sliding freely for the run bounds the kinetic energy
         "ke_max": len(bed) * m * (GRAVITY * duration) ** 2 + 1e-300,
-        "grains_file": "grains.txt",
+        "grains_file": "grains.txt", **rest_keys(p, len(bed)),
     }
 
 
