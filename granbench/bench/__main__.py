@@ -19,6 +19,8 @@ sampling: adaptive against full-factorial sampling on synthetic sliding-probabil
 faults: kill -9, Ctrl-C and SIGTERM at random moments, full / read-only disks, damaged
 records and fuzzed study files against small reference studies (and LIGGGHTS once installed);
 writes faults.json with the counts (engines left running, records lost, tracebacks).
+overstep: the small tilt and slider scenes at 1-4x the trusted time step against the resting-
+energy check (default engine LIGGGHTS, minutes); adds `overstep` to stability.json.
 report: one HTML page (index.html) over every result file in --results (default
 bench/results), with a CSV per table and its PNGs, in --out (default <results>/report).
 --quick is the smallest configuration (seconds per engine; --scene: under a minute).
@@ -49,7 +51,7 @@ def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python3 -m granbench.bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("command", choices=("stability", "overhead", "accuracy", "report",
-                                        "sampling", "faults"))
+                                        "sampling", "faults", "overstep"))
     ap.add_argument("--quick", action="store_true", help="smallest configuration")
     ap.add_argument("--engine", action="append", choices=ENGINES,
                     help="engine to run (repeatable; default: every installed one)")
@@ -162,6 +164,15 @@ def main(argv: list[str] | None = None) -> int:
             return sampling.main(reps, args.out, log)
         if args.command == "faults":
             return _faults(args, log)
+        if args.command == "overstep":
+            from granbench.bench import overstep
+
+            doc = overstep.sweep(_engines(args.engine or ["liggghts"], log),
+                                 args.work or Path(tempfile.mkdtemp(prefix="granbench-os-")), log)
+            log(str(overstep.merge(args.out, doc)))
+            s = doc["summary"]
+            return 0 if (s["trusted_ok"] == s["trusted_runs"]
+                         and s["over_3x_flagged"] == s["over_3x_runs"]) else 1
         if args.scene is not None:
             if args.command != "accuracy":
                 raise InputError("--scene", "only with the accuracy command")

@@ -85,6 +85,29 @@ def step_checked(sim: Simulation) -> str:
     return ""
 
 
+def rest(sim: Simulation, steps: int, every: int, ctx: dict[str, Any]) -> str:
+    """`steps` checked steps at constant gravity, then the resting-energy check of
+    granbench.scenes.rest: the smallest kinetic energy (translational + rotational) sampled at
+    the checks must fall to rest_ke_max. A reason when a check or it fails, else ''."""
+    low = math.inf
+    for s in range(1, steps + 1):
+        reason = step_checked(sim)
+        if not reason and (s % every == 0 or s == steps):
+            reason = sim.check()
+            low = min(low, sim.p.kinetic_energy())
+        if reason:
+            return reason
+    bound = ctx.get("rest_ke_max")
+    if steps == 0 or bound is None:
+        return ""
+    ratio = low / float(ctx["rest_ke_unit"])
+    print(f"GRANBENCH_REST_KE {ratio!r}", flush=True)  # the measured value, ok or not
+    if not low <= float(bound):
+        return (f"resting kinetic energy {ratio:.6g} m g d per grain, above the bound "
+                f"{float(ctx['rest_ke_ratio']):g} (time step too large)")
+    return ""
+
+
 def settle(sim: Simulation, steps: int, every: int, min_steps: int, ke_settled: float
            ) -> tuple[Outcome, pd.DataFrame]:
     """Step until the kinetic energy is below ke_settled (checked every `every` steps, not
@@ -141,12 +164,9 @@ def run_tilt(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd
     if not surface.any():
         raise InputError("grains_file", "no grain has surface = 1 (tilt needs surface grains)")
     # the bed creeps when gravity turns to theta_start at once: let it before measuring
-    for s in range(1, relax_steps + 1):
-        reason = step_checked(sim)
-        if not reason and (s % setup.check_every == 0 or s == relax_steps):
-            reason = sim.check()
-        if reason:
-            return Outcome("unstable", reason, s), {}
+    reason = rest(sim, relax_steps, setup.check_every, ctx)
+    if reason:
+        return Outcome("unstable", reason, sim.nstep), {}
     x0 = sim.unwrapped_x(0)[surface].copy()
 
     def disp() -> float:

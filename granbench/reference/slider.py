@@ -153,7 +153,7 @@ def run_slider(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, 
     bed.gravity = step_gravity(g, incline_theta(start, theta, rest, incline), bed.dt)
     empty = {"series": pd.DataFrame(columns=list(SERIES))}
 
-    reason = _relax(bed, rest, every)
+    reason = scenes.rest(bed, rest, every, ctx)
     if reason:
         return Outcome("unstable", reason, bed.nstep), empty
     surface = setup.grains["surface"] & ~bed.p.frozen
