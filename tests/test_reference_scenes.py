@@ -31,6 +31,7 @@ from granbench.params import validate
 from granbench.runner import RunStatus
 from granbench.scenes import run as scene_run
 from granbench.scenes.bed import BedParams
+from granbench.scenes.rest import REST_KE_RATIO
 from granbench.scenes.slider import SliderParams
 from granbench.scenes.tilt import TiltParams
 
@@ -151,3 +152,15 @@ def test_slider_on_glued_grains(shared, tmp_path, theta, mu, sigma_star, outcome
     print(f"glued ({theta:g} deg, mu {mu:g}): {s['outcome']} after {s['distance_d']:.2f} d "
           f"in {series.time.iloc[-1]:.3f} s")
     check_glued(s, series, p, outcome)
+
+
+def test_tilt_at_three_times_the_trusted_step_is_unstable(cache):
+    """Bed and tilt at 0.6 Rayleigh steps (3x the default; the API does not refuse it): the
+    rest at theta_start keeps a kinetic-energy floor. Measured 5.5e-5 m g d per grain, against
+    the bound 5e-7 (granbench.scenes.rest); the ok side at the default step is
+    test_tilt_avalanche_angle_is_deterministic, whose rest passes the same check."""
+    p = TiltParams(**{**SMALL, "depth_d": 3.0}, timestep_fraction=0.6)
+    r = scene_run.run_scene("tilt", ENGINE, p, cache / "a")
+    assert r.run.status is RunStatus.UNSTABLE, r.run.message
+    value = float(r.run.message.split("resting kinetic energy ")[1].split()[0])
+    assert value > REST_KE_RATIO
