@@ -26,8 +26,9 @@ from slider_checks import (
     undecided_params,
 )
 
+from granbench.bench.overstep import rest_ke
 from granbench.engines.liggghts import ENGINE
-from granbench.scenes.rest import REST_KE_RATIO
+from granbench.errors import InputError
 from granbench.scenes.run import run_scene
 from granbench.scenes.slider import SliderParams
 from granbench.scenes.tilt import TiltParams
@@ -196,28 +197,24 @@ def test_slid_plate_is_followed_across_the_periodic_boundary(cache: Path, tmp_pa
     assert series.x.iloc[-1] > p.lx  # crossed x = lx, counted on
 
 
-# --- the resting-energy check (granbench.scenes.rest) -----------------------------------------
-@pytest.mark.parametrize("fraction, status", [(0.2, "ok"), (0.6, "unstable")])
-def test_tilt_at_three_times_the_trusted_step_is_unstable(cache: Path, tmp_path: Path,
-                                                          fraction: float, status: str) -> None:
-    """The bed and its tilt at dt = fraction Rayleigh steps. Measured (bench overstep): the
-    rest at theta_start decays to ~1e-13 m g d per grain at 0.2 and stays at ~1e-5 at 0.6,
-    whose tilt otherwise 'avalanched' at 32.8 deg on a denser (0.60 against 0.51) bed."""
-    r = run_scene("tilt", ENGINE, small(timestep_fraction=fraction), tmp_path, timeout_s=300)
-    assert r.run.status.value == status, r.run.message + "\n" + r.run.log_tail
-    if status == "ok":
-        assert 15.0 <= r.summary["theta_a_deg"] < 45.0
-        return
-    value = float(r.run.message.split("resting kinetic energy ")[1].split()[0])
-    assert value > REST_KE_RATIO and "above the bound" in r.run.message
+# --- time steps above the trusted range (granbench.scenes.rest) --------------------------------
+@pytest.mark.parametrize("fraction", [0.31, 0.6, 0.8])
+def test_run_scene_refuses_a_step_above_the_trusted_range(tmp_path: Path, fraction: float
+                                                          ) -> None:
+    """The Python API builds parameter sets unchecked; at 0.6-0.8 runs came back `ok` with a
+    heated bed (docs/rest-check.md). Refused in one line naming the field and its range, and
+    before anything is written or run."""
+    with pytest.raises(InputError) as exc:
+        run_scene("tilt", ENGINE, small(timestep_fraction=fraction), tmp_path / "out")
+    assert str(exc.value) == (f"timestep_fraction: {fraction!r} is out of range; allowed: "
+                              "a number in [0.0001, 0.3]")
+    assert exc.value.exit_code == 2 and not (tmp_path / "out").exists()
 
 
-def test_slider_at_three_times_the_trusted_step_is_unstable(shared: Path, tmp_path: Path
-                                                            ) -> None:
-    """The heavy plate that stops at the trusted step (test_heavy_slider_stops_on_a_gentle_
-    slope) on a bed prepared and rested at 0.6 Rayleigh steps: its rest stays heated."""
-    p = SliderParams(**{**SLIDER, "max_time_s": 1.0}, theta_a_deg=28.0, delta_theta_deg=18.0,
-                     p_star=5.0, timestep_fraction=0.6)
-    r = run_scene("slider", ENGINE, p, tmp_path, 300)
-    assert r.run.status.value == "unstable", r.run.message
-    assert float(r.run.message.split("resting kinetic energy ")[1].split()[0]) > REST_KE_RATIO
+def test_tilt_at_the_step_limit_runs_and_its_rest_decays(cache: Path, tmp_path: Path) -> None:
+    """0.3, the top of the range, is accepted: a real run, ok, whose rest at theta_start
+    decays (measured 1.1e-8 m g d per grain on packing 1, against 1.6e-5 to 4.5e-5 at 0.6)."""
+    r = run_scene("tilt", ENGINE, small(timestep_fraction=0.3), tmp_path, timeout_s=300)
+    assert r.run.ok, r.run.message + "\n" + r.run.log_tail
+    assert 15.0 <= r.summary["theta_a_deg"] < 45.0
+    assert 0.0 <= rest_ke(Path(r.run.rundir)) < 1e-6

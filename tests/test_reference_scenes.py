@@ -9,6 +9,7 @@ empty for a 3 d bed. The tilt runs at 20 deg/s (quasi-static for a 4 d bed: its 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -26,12 +27,12 @@ from slider_checks import (
     undecided_params,
 )
 
+from granbench.bench.overstep import rest_ke
 from granbench.engines.reference import ENGINE
 from granbench.params import validate
 from granbench.runner import RunStatus
 from granbench.scenes import run as scene_run
 from granbench.scenes.bed import BedParams
-from granbench.scenes.rest import REST_KE_RATIO
 from granbench.scenes.slider import SliderParams
 from granbench.scenes.tilt import TiltParams
 
@@ -85,6 +86,9 @@ def test_tilt_avalanche_angle_is_deterministic(cache, monkeypatch):
     # early stop at the criterion, well before theta_max
     assert series.surface_disp.iloc[-1] > 0.5 * p.diameter_m
     assert series.theta_deg.iloc[-1] < p.theta_max_deg - 1.0
+    # the rest at theta_start (0.3 s, constant gravity) decays: the printed smallest KE per
+    # grain is far below the ~1e-5 m g d floor of a bed heated by 3x the step (docs/rest-check)
+    assert 0.0 <= rest_ke(Path(first.run.rundir)) < 1e-6
     # rerun from scratch (no cached bed): the same angle to the last bit
     monkeypatch.setenv("GRANBENCH_CACHE", str(cache / "cache2"))
     again = scene_run.run_scene("tilt", ENGINE, p, cache / "b")
@@ -152,15 +156,3 @@ def test_slider_on_glued_grains(shared, tmp_path, theta, mu, sigma_star, outcome
     print(f"glued ({theta:g} deg, mu {mu:g}): {s['outcome']} after {s['distance_d']:.2f} d "
           f"in {series.time.iloc[-1]:.3f} s")
     check_glued(s, series, p, outcome)
-
-
-def test_tilt_at_three_times_the_trusted_step_is_unstable(cache):
-    """Bed and tilt at 0.6 Rayleigh steps (3x the default; the API does not refuse it): the
-    rest at theta_start keeps a kinetic-energy floor. Measured 5.5e-5 m g d per grain, against
-    the bound 5e-7 (granbench.scenes.rest); the ok side at the default step is
-    test_tilt_avalanche_angle_is_deterministic, whose rest passes the same check."""
-    p = TiltParams(**{**SMALL, "depth_d": 3.0}, timestep_fraction=0.6)
-    r = scene_run.run_scene("tilt", ENGINE, p, cache / "a")
-    assert r.run.status is RunStatus.UNSTABLE, r.run.message
-    value = float(r.run.message.split("resting kinetic energy ")[1].split()[0])
-    assert value > REST_KE_RATIO

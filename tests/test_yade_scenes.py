@@ -28,12 +28,12 @@ from slider_checks import (
 )
 
 from granbench import contact
+from granbench.bench.overstep import rest_ke
 from granbench.engines.yade import ENGINE
 from granbench.pipeline import run_case
 from granbench.runner import RunStatus
 from granbench.scenes import bed as bed_scene
 from granbench.scenes.bed import BedParams
-from granbench.scenes.rest import REST_KE_RATIO
 from granbench.scenes.run import run_scene
 from granbench.scenes.slider import SliderParams
 from granbench.scenes.tilt import TiltParams
@@ -120,6 +120,9 @@ def test_tilt_avalanches_before_its_limit_and_reruns_identically(
     assert list(series.columns) == ["time", "theta_deg", "ke", "surface_disp"]
     assert series.surface_disp.iloc[-1] > p.avalanche_disp_d * p.diameter_m  # early stop
     assert series.theta_deg.iloc[0] == pytest.approx(p.theta_start_deg)
+    # the rest at theta_start (0.3 s, constant gravity) decays: the printed smallest KE per
+    # grain is far below the ~2e-4 m g d floor of a bed heated by 3x the step (docs/rest-check)
+    assert 0.0 <= rest_ke(Path(first.run.rundir)) < 1e-6
 
     second = run_scene("tilt", ENGINE, p, tmp_path / "b")
     assert second.summary["bed_reused"] is True
@@ -179,13 +182,3 @@ def test_slider_on_glued_grains(shared: Path, tmp_path: Path, theta: float, mu: 
     p = glued_params(SLIDER, theta, mu, sigma_star)
     s, series = glued_run(ENGINE, p, tmp_path)
     check_glued(s, series, p, outcome)
-
-
-def test_tilt_at_three_times_the_trusted_step_is_unstable(tmp_path: Path, cache: Path) -> None:
-    """Bed and tilt at 0.6 Rayleigh steps (3x the default): the rest at theta_start keeps a
-    kinetic-energy floor. Measured 1.9e-4 m g d per grain against the bound 5e-7
-    (granbench.scenes.rest); the ok side at the default step is the tilt test above."""
-    r = run_scene("tilt", ENGINE, TiltParams(**SMALL, timestep_fraction=0.6), tmp_path)
-    assert r.run.status is RunStatus.UNSTABLE, r.run.message
-    value = float(r.run.message.split("resting kinetic energy ")[1].split()[0])
-    assert value > REST_KE_RATIO

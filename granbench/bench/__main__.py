@@ -19,8 +19,8 @@ sampling: adaptive against full-factorial sampling on synthetic sliding-probabil
 faults: kill -9, Ctrl-C and SIGTERM at random moments, full / read-only disks, damaged
 records and fuzzed study files against small reference studies (and LIGGGHTS once installed);
 writes faults.json with the counts (engines left running, records lost, tracebacks).
-overstep: the small tilt and slider scenes at 1-4x the trusted time step against the resting-
-energy check (default engine LIGGGHTS, minutes); adds `overstep` to stability.json.
+overstep: the small tilt and slider scenes at 1-4x the default time step: status, outcome and
+resting kinetic energy (default engine LIGGGHTS, minutes); adds `overstep` to stability.json.
 report: one HTML page (index.html) over every result file in --results (default
 bench/results), with a CSV per table and its PNGs, in --out (default <results>/report).
 --quick is the smallest configuration (seconds per engine; --scene: under a minute).
@@ -29,6 +29,7 @@ bench/results), with a CSV per table and its PNGs, in --out (default <results>/r
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import tempfile
@@ -170,9 +171,8 @@ def main(argv: list[str] | None = None) -> int:
             doc = overstep.sweep(_engines(args.engine or ["liggghts"], log),
                                  args.work or Path(tempfile.mkdtemp(prefix="granbench-os-")), log)
             log(str(overstep.merge(args.out, doc)))
-            s = doc["summary"]
-            return 0 if (s["trusted_ok"] == s["trusted_runs"]
-                         and s["over_3x_flagged"] == s["over_3x_runs"]) else 1
+            log(json.dumps(doc["rest_ke_separation"]))
+            return 0
         if args.scene is not None:
             if args.command != "accuracy":
                 raise InputError("--scene", "only with the accuracy command")

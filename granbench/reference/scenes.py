@@ -86,9 +86,9 @@ def step_checked(sim: Simulation) -> str:
 
 
 def rest(sim: Simulation, steps: int, every: int, ctx: dict[str, Any]) -> str:
-    """`steps` checked steps at constant gravity, then the resting-energy check of
-    granbench.scenes.rest: the smallest kinetic energy (translational + rotational) sampled at
-    the checks must fall to rest_ke_max. A reason when a check or it fails, else ''."""
+    """`steps` checked steps at constant gravity; prints the smallest kinetic energy
+    (translational + rotational) sampled at the checks, per grain in m g d
+    (granbench.scenes.rest: a diagnostic). A reason when a check fails, else ''."""
     low = math.inf
     for s in range(1, steps + 1):
         reason = step_checked(sim)
@@ -97,14 +97,8 @@ def rest(sim: Simulation, steps: int, every: int, ctx: dict[str, Any]) -> str:
             low = min(low, sim.p.kinetic_energy())
         if reason:
             return reason
-    bound = ctx.get("rest_ke_max")
-    if steps == 0 or bound is None:
-        return ""
-    ratio = low / float(ctx["rest_ke_unit"])
-    print(f"GRANBENCH_REST_KE {ratio!r}", flush=True)  # the measured value, ok or not
-    if not low <= float(bound):
-        return (f"resting kinetic energy {ratio:.6g} m g d per grain, above the bound "
-                f"{float(ctx['rest_ke_ratio']):g} (time step too large)")
+    if steps > 0 and "rest_ke_unit" in ctx:
+        print(f"GRANBENCH_REST_KE {low / float(ctx['rest_ke_unit'])!r}", flush=True)
     return ""
 
 

@@ -23,6 +23,7 @@ from granbench.pipeline import run_case
 from granbench.runner import RunResult, RunStatus
 from granbench.scenes import bed as bed_scene
 from granbench.scenes import drag as drag_scene
+from granbench.scenes import rest
 from granbench.scenes import slider as slider_scene
 from granbench.scenes import tilt as tilt_scene
 
@@ -99,12 +100,16 @@ def prepare_bed(engine: Engine, p: bed_scene.BedParams, outdir: Path, timeout_s:
 
 
 def run_scene(scene: str, engine: Engine, p: Any, outdir: Path, timeout_s: float = 3600.0,
-              prepared: SceneResult | None = None, nprocs: int = 1) -> SceneResult:
+              prepared: SceneResult | None = None, nprocs: int = 1,
+              overstep: bool = False) -> SceneResult:
     """`prepared`: a bed (prepare_bed) or, for point-load, a layer (prepare_layer) to start
     from instead of the one p's own bed parameters give, so that a knob of the later stage
     (its time step, the tilt or loading rate) can be varied on the same packing. `nprocs`:
-    processes or threads per engine run (prepare_bed)."""
+    processes or threads per engine run (prepare_bed). A timestep_fraction above its range is
+    refused (granbench.scenes.rest) unless `overstep` (bench overstep measures such runs)."""
     engine.check_nprocs(nprocs)
+    if not overstep:
+        rest.check_timestep(p)
     outdir.mkdir(parents=True, exist_ok=True)
     if scene == "point-load":  # a 2D layer of its own, not a prepared 3D bed
         from granbench.scenes.point_load import run_point_load
