@@ -15,6 +15,7 @@ window of about 0.9 to 2.2 dt_c at the damping ratios here (zeta ~0.4).
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -135,3 +136,19 @@ def test_crossing_interpolates_in_log_log() -> None:
     e1 = stability._crossing(young, overlap)
     assert e1 == pytest.approx(1e5 * 10**1.5, rel=1e-9)
     assert np.isfinite(e1)
+
+
+def test_overstep_merge_keeps_the_rest_of_stability_json(tmp_path: Path) -> None:
+    (tmp_path / "stability.json").write_text('{"configuration": "full", "box": [1]}')
+    from granbench.bench import overstep
+
+    rows = [{"scene": "tilt", "timestep_fraction": f, "rest_ke_per_mgd": v}
+            for f, v in ((0.2, 1e-12), (0.6, 1e-5), (0.8, None))]
+    sep = overstep.separation(rows)
+    assert sep["separates"] and sep["n_over"] == 1 and sep["trusted_max"] == 1e-12
+    # a trusted rest above an over-stepped one: no separation
+    assert not overstep.separation(rows + [{"scene": "tilt", "timestep_fraction": 0.3,
+                                            "rest_ke_per_mgd": 2e-5}])["separates"]
+    overstep.merge(tmp_path, {"rows": rows})
+    doc = json.loads((tmp_path / "stability.json").read_text())
+    assert doc["box"] == [1] and doc["overstep"]["rows"][1]["rest_ke_per_mgd"] == 1e-5

@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from granbench.bench import report
 from granbench.engines.base import Engine
 from granbench.scenes.grains import GrainParams
 from granbench.scenes.run import run_scene
@@ -111,6 +112,4 @@ def merge(out: Path, doc: dict[str, Any]) -> Path:
     path = out / "stability.json"
     old = json.loads(path.read_text()) if path.exists() else {}
     old["overstep"] = doc
-    out.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(old, indent=1, default=str))
-    return path
+    return report.write_json(path, old)
