@@ -26,7 +26,9 @@ from slider_checks import (
     undecided_params,
 )
 
+from granbench.bench.overstep import rest_ke
 from granbench.engines.liggghts import ENGINE
+from granbench.errors import InputError
 from granbench.scenes.run import run_scene
 from granbench.scenes.slider import SliderParams
 from granbench.scenes.tilt import TiltParams
@@ -193,3 +195,26 @@ def test_slid_plate_is_followed_across_the_periodic_boundary(cache: Path, tmp_pa
     s, series = glued_run(ENGINE, p, tmp_path)
     check_glued(s, series, p, "slid")
     assert series.x.iloc[-1] > p.lx  # crossed x = lx, counted on
+
+
+# --- time steps above the trusted range (granbench.scenes.rest) --------------------------------
+@pytest.mark.parametrize("fraction", [0.31, 0.6, 0.8])
+def test_run_scene_refuses_a_step_above_the_trusted_range(tmp_path: Path, fraction: float
+                                                          ) -> None:
+    """The Python API builds parameter sets unchecked; at 0.6-0.8 runs came back `ok` with a
+    heated bed (docs/rest-check.md). Refused in one line naming the field and its range, and
+    before anything is written or run."""
+    with pytest.raises(InputError) as exc:
+        run_scene("tilt", ENGINE, small(timestep_fraction=fraction), tmp_path / "out")
+    assert str(exc.value) == (f"timestep_fraction: {fraction!r} is out of range; allowed: "
+                              "a number in [0.0001, 0.3]")
+    assert exc.value.exit_code == 2 and not (tmp_path / "out").exists()
+
+
+def test_tilt_at_the_step_limit_runs_and_its_rest_decays(cache: Path, tmp_path: Path) -> None:
+    """0.3, the top of the range, is accepted: a real run, ok, whose rest at theta_start
+    decays (measured 1.1e-8 m g d per grain on packing 1, against 1.6e-5 to 4.5e-5 at 0.6)."""
+    r = run_scene("tilt", ENGINE, small(timestep_fraction=0.3), tmp_path, timeout_s=300)
+    assert r.run.ok, r.run.message + "\n" + r.run.log_tail
+    assert 15.0 <= r.summary["theta_a_deg"] < 45.0
+    assert 0.0 <= rest_ke(Path(r.run.rundir)) < 1e-6

@@ -9,6 +9,7 @@ empty for a 3 d bed. The tilt runs at 20 deg/s (quasi-static for a 4 d bed: its 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -26,6 +27,7 @@ from slider_checks import (
     undecided_params,
 )
 
+from granbench.bench.overstep import rest_ke
 from granbench.engines.reference import ENGINE
 from granbench.params import validate
 from granbench.runner import RunStatus
@@ -84,6 +86,9 @@ def test_tilt_avalanche_angle_is_deterministic(cache, monkeypatch):
     # early stop at the criterion, well before theta_max
     assert series.surface_disp.iloc[-1] > 0.5 * p.diameter_m
     assert series.theta_deg.iloc[-1] < p.theta_max_deg - 1.0
+    # the rest at theta_start (0.3 s, constant gravity) decays: the printed smallest KE per
+    # grain is far below the ~1e-5 m g d floor of a bed heated by 3x the step (docs/rest-check)
+    assert 0.0 <= rest_ke(Path(first.run.rundir)) < 1e-6
     # rerun from scratch (no cached bed): the same angle to the last bit
     monkeypatch.setenv("GRANBENCH_CACHE", str(cache / "cache2"))
     again = scene_run.run_scene("tilt", ENGINE, p, cache / "b")

@@ -28,6 +28,7 @@ from slider_checks import (
 )
 
 from granbench import contact
+from granbench.bench.overstep import rest_ke
 from granbench.engines.yade import ENGINE
 from granbench.pipeline import run_case
 from granbench.runner import RunStatus
@@ -119,6 +120,9 @@ def test_tilt_avalanches_before_its_limit_and_reruns_identically(
     assert list(series.columns) == ["time", "theta_deg", "ke", "surface_disp"]
     assert series.surface_disp.iloc[-1] > p.avalanche_disp_d * p.diameter_m  # early stop
     assert series.theta_deg.iloc[0] == pytest.approx(p.theta_start_deg)
+    # the rest at theta_start (0.3 s, constant gravity) decays: the printed smallest KE per
+    # grain is far below the ~2e-4 m g d floor of a bed heated by 3x the step (docs/rest-check)
+    assert 0.0 <= rest_ke(Path(first.run.rundir)) < 1e-6
 
     second = run_scene("tilt", ENGINE, p, tmp_path / "b")
     assert second.summary["bed_reused"] is True

@@ -19,6 +19,8 @@ sampling: adaptive against full-factorial sampling on synthetic sliding-probabil
 faults: kill -9, Ctrl-C and SIGTERM at random moments, full / read-only disks, damaged
 records and fuzzed study files against small reference studies (and LIGGGHTS once installed);
 writes faults.json with the counts (engines left running, records lost, tracebacks).
+overstep: the small tilt and slider scenes at 1-4x the default time step: status, outcome and
+resting kinetic energy (default engine LIGGGHTS, minutes); adds `overstep` to stability.json.
 report: one HTML page (index.html) over every result file in --results (default
 bench/results), with a CSV per table and its PNGs, in --out (default <results>/report).
 --quick is the smallest configuration (seconds per engine; --scene: under a minute).
@@ -27,6 +29,7 @@ bench/results), with a CSV per table and its PNGs, in --out (default <results>/r
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import tempfile
@@ -48,7 +51,7 @@ def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python3 -m granbench.bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("command", choices=("stability", "overhead", "accuracy", "report",
-                                        "sampling", "faults"))
+                                        "sampling", "faults", "overstep"))
     ap.add_argument("--quick", action="store_true", help="smallest configuration")
     ap.add_argument("--engine", action="append", choices=ENGINES,
                     help="engine to run (repeatable; default: every installed one)")
@@ -161,6 +164,14 @@ def main(argv: list[str] | None = None) -> int:
             return sampling.main(reps, args.out, log)
         if args.command == "faults":
             return _faults(args, log)
+        if args.command == "overstep":
+            from granbench.bench import overstep
+
+            doc = overstep.sweep(_engines(args.engine or ["liggghts"], log),
+                                 args.work or Path(tempfile.mkdtemp(prefix="granbench-os-")), log)
+            log(str(overstep.merge(args.out, doc)))
+            log(json.dumps(doc["rest_ke_separation"]))
+            return 0
         if args.scene is not None:
             if args.command != "accuracy":
                 raise InputError("--scene", "only with the accuracy command")

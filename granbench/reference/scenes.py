@@ -85,6 +85,23 @@ def step_checked(sim: Simulation) -> str:
     return ""
 
 
+def rest(sim: Simulation, steps: int, every: int, ctx: dict[str, Any]) -> str:
+    """`steps` checked steps at constant gravity; prints the smallest kinetic energy
+    (translational + rotational) sampled at the checks, per grain in m g d
+    (granbench.scenes.rest: a diagnostic). A reason when a check fails, else ''."""
+    low = math.inf
+    for s in range(1, steps + 1):
+        reason = step_checked(sim)
+        if not reason and (s % every == 0 or s == steps):
+            reason = sim.check()
+            low = min(low, sim.p.kinetic_energy())
+        if reason:
+            return reason
+    if steps > 0 and "rest_ke_unit" in ctx:
+        print(f"GRANBENCH_REST_KE {low / float(ctx['rest_ke_unit'])!r}", flush=True)
+    return ""
+
+
 def settle(sim: Simulation, steps: int, every: int, min_steps: int, ke_settled: float
            ) -> tuple[Outcome, pd.DataFrame]:
     """Step until the kinetic energy is below ke_settled (checked every `every` steps, not
@@ -141,12 +158,9 @@ def run_tilt(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd
     if not surface.any():
         raise InputError("grains_file", "no grain has surface = 1 (tilt needs surface grains)")
     # the bed creeps when gravity turns to theta_start at once: let it before measuring
-    for s in range(1, relax_steps + 1):
-        reason = step_checked(sim)
-        if not reason and (s % setup.check_every == 0 or s == relax_steps):
-            reason = sim.check()
-        if reason:
-            return Outcome("unstable", reason, s), {}
+    reason = rest(sim, relax_steps, setup.check_every, ctx)
+    if reason:
+        return Outcome("unstable", reason, sim.nstep), {}
     x0 = sim.unwrapped_x(0)[surface].copy()
 
     def disp() -> float:
