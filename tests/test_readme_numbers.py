@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-README = (ROOT / "README.md").read_text()
+README = " ".join((ROOT / "README.md").read_text().split())  # line breaks as spaces
 
 
 def _json(rel: str) -> dict:
@@ -33,7 +33,7 @@ def _calibration() -> list[str]:
     phi = c[c.status == "ok"].groupby(["length_d", "width_d"]).packing_fraction.mean()
     return [f"theta_a {means.min():.1f}-{means.max():.1f} deg",
             " / ".join(f"{s:.2f}" for s in g.sd),
-            f"packing fraction\n  {phi.min():.3f}-{phi.max():.3f}"]
+            f"packing fraction {phi.min():.3f}-{phi.max():.3f}"]
 
 
 def _sampling() -> list[str]:
@@ -68,8 +68,18 @@ def _fig3a() -> list[str]:
             f"{c['bed_failed']} runs with those of Delta-theta 1"]
 
 
-@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _fig3a],
-                         ids=["calibration", "sampling", "drag", "paper-fig3a"])
+def _faults() -> list[str]:
+    f = _json("bench/results/faults.json")["summary"]
+    return [f"{f['kills_survived']} of {f['kills']} `kill -9`s survived with "
+            f"{f['engines_left_running']} engines left running and {f['records_lost']} records "
+            "lost",
+            f"{f['interruptions_clean']} of {f['interruptions']} Ctrl-C / SIGTERM",
+            f"{f['fs_cases_ok']} of {f['fs_cases']} file-system faults",
+            f"{f['fuzz_tracebacks']} tracebacks in {f['fuzzed_files']} fuzzed study files"]
+
+
+@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _fig3a, _faults],
+                         ids=["calibration", "sampling", "drag", "paper-fig3a", "faults"])
 def test_the_readme_quotes_the_results_files(source):
-    missing = [s for s in source() if s not in README]
+    missing = [s for s in source() if " ".join(s.split()) not in README]
     assert not missing, f"README.md does not quote (stale?): {missing}"
