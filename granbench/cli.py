@@ -282,8 +282,18 @@ def _adaptive_plan(study) -> str:
             + (", new P* points by bisection" if d.refine else "")
             + (f", at least {d.bracket_repeats} at both ends of a final bracket"
                if d.bracket_repeats else "")
+            + (f", then more next to fitted crossings wider than +- {d.edge_resolution:g} "
+               "decades" if d.edge_resolution else "")
+            + (f", a point closed as bed_fails from {d.bed_fail_runs} runs mostly bed_failed"
+               if d.bed_fail_runs else "")
             + f"; budget {d.max_runs} runs{per} (full grid: {n * study.repeats}){tilt}"
             f" -> {study.out}")
+
+
+def _closed(progress: dict) -> str:
+    """', 2 closed as bed_fails' (points whose runs are mostly bed_failed), or nothing."""
+    n = progress.get("bed_fails", 0)
+    return f", {n} closed as bed_fails" if n else ""
 
 
 def _adaptive_status(root: Path, engines: list[str], entries: dict) -> tuple[int, list[str]]:
@@ -299,7 +309,7 @@ def _adaptive_status(root: Path, engines: list[str], entries: dict) -> tuple[int
         if p["finished"]:
             lines.append(f"  {e}: adaptive, finished after round {p['round']}: {p['runs']} "
                          f"runs of a budget of {p['max_runs']}, {p['points']} points "
-                         f"({p['refined']} added); {REASONS[p['reason']]}")
+                         f"({p['refined']} added{_closed(p)}); {REASONS[p['reason']]}")
             continue
         done = sum(rid in entries for rid in p["round_ids"])
         round_left = p["round_runs"] - done
@@ -308,7 +318,7 @@ def _adaptive_status(root: Path, engines: list[str], entries: dict) -> tuple[int
                      f"{p['round_runs']} runs left in it; {p['runs_before'] + done} of "
                      f"{p['max_runs']} budget runs done, "
                      f"{p['max_runs'] - p['runs_before'] - done} "
-                     f"left; {p['undecided']} of {p['points']} points undecided")
+                     f"left; {p['undecided']} of {p['points']} points undecided{_closed(p)}")
     return left, lines
 
 

@@ -49,3 +49,21 @@ def test_the_benchmark_runs_the_rules_and_previous_turns_them_off():
                             bs.grid_points(), world.outcome)
     assert bs.one_rep(old, "window", 0)["runs"] == plain.runs
     assert bs.one_rep(new, "window", 0)["runs"] != plain.runs
+
+
+def test_both_estimators_find_the_crossings_and_the_information_bound_is_bracketed():
+    s = bs.Surface("window", -0.2, 0.5, 6.0, 0.1, 0.9)
+    world = bs.World(s, rep=0, family_id=0)
+    est = bs.estimates(bs.full_grid(world, bs.REPEATS), 0.4)
+    for dt in (2.0, 3.0, 4.0):
+        truth = s.crossings(dt, 0.4)
+        for how in bs.ESTIMATORS:
+            got = est[dt][how]
+            assert all(abs(g - t) < 0.15 for g, t in zip(got, truth, strict=True)), (dt, how)
+    assert math.isnan(est[7.0]["fit"][0]) and est[7.0]["top"] < 0.4  # closed at 6 deg
+    # an oracle needs more than the first pass where there is a crossing, less than the grid
+    first = len(bs.grid_points()) * 3
+    assert first < bs.oracle_runs(s, 3) < len(bs.grid_points()) * bs.REPEATS
+    assert bs.oracle_runs(s, 2) < bs.oracle_runs(s, 3)
+    flat = bs.Surface("island", 0.0, 0.2, 5.0, 1.0, 0.3)  # never reaches 0.4
+    assert bs.oracle_runs(flat, 3) == first

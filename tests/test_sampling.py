@@ -106,7 +106,8 @@ def test_budget_is_never_exceeded_and_most_uncertain_points_go_first():
     assert plan.reason == "budget" and plan.runs == 14
 
 
-@pytest.mark.parametrize("rules", [{}, RULES], ids=["plain", "rules"])
+@pytest.mark.parametrize("rules", [{}, RULES, {**RULES, "edge_resolution": 0.05}],
+                         ids=["plain", "rules", "edge"])
 def test_replay_is_the_same_whatever_is_known_of_the_current_round(rules):
     """Part of a round recorded (a kill) changes nothing of what is run next."""
     design = sampling.Design((0.4,), 0.9, 3, 12, 10 ** 6, True, **rules)
@@ -407,3 +408,126 @@ def test_contours_fill_only_the_p_star_a_row_lacks():
     assert grid.loc[0.3162, 2.0] == pytest.approx(0.5, abs=1e-3)  # halfway in log10 P*
     assert math.isnan(grid.loc[0.3162, 4.0])  # a point of its own without phi stays empty
     assert grid.loc[10.0, 4.0] == 0.2
+
+
+# --- points whose bed fails -----------------------------------------------------------------
+
+def test_a_point_whose_runs_are_mostly_bed_failed_is_closed_not_fed():
+    """At P* 1 every packing's bed fails but every fourth, which slides or stops in turn
+    (3 slid, 7 stopped, 11 slid, ...): undecided on its few decided runs, it would get
+    packings up to the cap; with bed_fail_runs = 3 it is closed once the Wilson lower bound
+    (80 %) of its bed_failed fraction exceeds 1/2, and counts neither as undecided nor as
+    decided."""
+    def outcome(p, s):
+        x = dict(p)["p_star"]
+        if x == 1.0:
+            return {3: "slid", 7: "stopped"}.get(s % 8, "bed_failed")
+        return "slid" if x > 1.0 else "stopped"
+    grid = [{"p_star": p} for p in (0.1, 1.0, 10.0)]
+    plain = sampling.replay(sampling.Design((0.4,), 0.8, 4, 16), grid, outcome)
+    ruled = sampling.replay(sampling.Design((0.4,), 0.8, 4, 16, bed_fail_runs=3), grid,
+                            outcome)
+    mid = sampling.key_of({"p_star": 1.0})
+    assert plain.tallies[mid].runs == 16  # 2 of 4 decided runs slid: never decided
+    assert plain.undecided(plain_design := sampling.Design((0.4,), 0.8, 4, 16)) == [mid]
+    assert plain.bed_fails(plain_design) == []
+    t = ruled.tallies[mid]
+    # 3 of 4 after the first pass (lower bound 0.43) is not enough; 6 of 8 (0.56) closes it
+    assert (t.runs, t.n, t.k, t.bed) == (8, 2, 1, 6)
+    design = sampling.Design((0.4,), 0.8, 4, 16, bed_fail_runs=3)
+    assert ruled.bed_fails(design) == [mid] and ruled.undecided(design) == []
+    assert ruled.runs == 16 and ruled.reason == "decided"
+    # the rule itself: at least bed_fail_runs runs, lower bound above 1/2
+    tally = sampling.Tally
+    assert sampling.bed_fails(tally(3, 0, 0, 3), design)
+    assert not sampling.bed_fails(tally(3, 1, 1, 2), design)  # 2 of 3: lower bound 0.32
+    assert not sampling.bed_fails(tally(2, 0, 0, 2), design)  # fewer than 3 runs
+    assert sampling.bed_fails(tally(6, 1, 0, 5), design)  # 5 of 6: 0.58
+    assert not sampling.bed_fails(tally(6, 1, 0, 5), sampling.Design(confidence=0.95,
+                                                                      bed_fail_runs=3))
+
+
+def bed_runner(bad: set[tuple[float, float]], crash_after: int | None = None):
+    """fake_runner, except that at the points in `bad` the bed fails on three packings in
+    four; packings 1, 9, 17 .. slide and 5, 13, .. stop."""
+    run, calls = fake_runner(crash_after)
+
+    def bed(task, workroot, timeout_s, nprocs=1):
+        rec = run(task, workroot, timeout_s, nprocs)
+        p = task.params
+        if (p.delta_theta_deg, p.p_star) in bad:
+            rec["summary"] = {"outcome": {1: "slid", 5: "stopped"}.get(task.seed % 8,
+                                                                       "bed_failed")}
+        return rec
+    return bed, calls
+
+
+def test_bed_fails_closes_points_in_a_study_and_a_resumed_study_agrees(tmp_path, monkeypatch,
+                                                                      capsys):
+    text = WITH_RULES.replace("max_runs = 100", "max_runs = 120\nbed_fail_runs = 3")
+    path = write(tmp_path, text)
+    bad = {(2.0, 0.3), (4.0, 1.0)}  # inside the window: undecided, they would be fed
+    run, _ = bed_runner(bad)
+    monkeypatch.setattr(execute, "run_task", run)
+    ref = tmp_path / "ref"
+    execute.run_study(spec.load(path, out=str(ref)), workers=1, quiet=True, log=lambda m: None)
+    expected = records(ref)
+    # killed part-way through rounds again and again, then finished: the same runs
+    out = tmp_path / "out"
+    for _ in range(40):
+        run, _ = bed_runner(bad, crash_after=15)
+        monkeypatch.setattr(execute, "run_task", run)
+        try:
+            execute.run_study(spec.load(path, out=str(out)), workers=1, quiet=True,
+                              log=lambda m: None)
+            break
+        except Crash:
+            pass
+    run, _ = bed_runner(bad)
+    monkeypatch.setattr(execute, "run_task", run)
+    execute.run_study(spec.load(path, out=str(out)), workers=2, quiet=True, log=lambda m: None)
+    assert records(out) == expected
+    progress = json.loads((out / "sampling.json").read_text())["reference"]
+    assert progress["finished"] and progress["bed_fails"] >= 1
+    assert main(["status", str(out)]) == 0
+    assert f"{progress['bed_fails']} closed as bed_fails" in capsys.readouterr().out
+    assert main(["report", str(out)]) == 0
+    phi = pd.read_csv(out / "report" / "phi.csv")
+    closed = phi[phi.bed_fails]
+    assert len(closed) == progress["bed_fails"]
+    assert {(r.delta_theta_deg, r.p_star) for r in closed.itertuples()} <= bad
+    runs = closed.n + closed.undecided + closed.bed_failed + closed.failed
+    assert (closed.bed_failed > runs / 2).all() and (runs < 8).all()  # stopped short of the cap
+    # the same file without the rule feeds them up to the cap
+    path = write(tmp_path, text.replace("bed_fail_runs = 3", ""), "plain.toml")
+    run, _ = bed_runner(bad)
+    monkeypatch.setattr(execute, "run_task", run)
+    execute.run_study(spec.load(path, out=str(tmp_path / "plain")), workers=1, quiet=True,
+                      log=lambda m: None)
+    plain = Store(tmp_path / "plain").table("slider")
+    fed = plain[[(dt, p) in bad for dt, p in zip(plain.delta_theta_deg, plain.p_star,
+                                                  strict=True)]]
+    assert fed.groupby(["delta_theta_deg", "p_star"]).size().max() > runs.max()
+
+
+def test_edge_resolution_feeds_the_points_beside_wide_fitted_crossings_only():
+    """Once the other rules ask for nothing, the next round goes exactly to the points on
+    either side of a fitted crossing whose interval is wider than +- edge_resolution; when
+    the design stops, no such point is left below its cap."""
+    base = sampling.Design((0.4,), 0.8, 3, 16, 10 ** 6, True, **RULES)
+    edge = sampling.Design((0.4,), 0.8, 3, 16, 10 ** 6, True, **RULES, edge_resolution=0.05)
+    gap = sampling.min_log_gap([sampling.key_of(p) for p in GRID])
+    fed = 0
+    for rep in range(4):
+        a = sampling.replay(base, GRID, world(rep))
+        points = list(a.tallies)
+        wide = sampling.wide_edges(points, a.tallies, edge)
+        tasks, added, _ = sampling.next_round(edge, points, a.tallies, a.runs, gap, len(GRID))
+        assert not added and {p for p, _ in tasks} == set(wide)
+        for p in wide:  # beside a crossing: a neighbour in its row on one side of it
+            assert sum(q == p for q, _ in tasks) == min(3, 16 - a.tallies[p].runs)
+        fed += len(wide)
+        b = sampling.replay(edge, GRID, world(rep))
+        assert b.finished and b.runs >= a.runs + len(tasks)
+        assert sampling.wide_edges(list(b.tallies), b.tallies, edge) == []
+    assert fed > 0  # the rule did something on these surfaces

@@ -1,5 +1,5 @@
 """python3 -m granbench.bench stability|overhead|accuracy [--quick] [--engine E ...] [--out DIR]
-                             sampling [--quick] [--reps N] [--out DIR]
+                             sampling [--quick] [--reps N] [--workers N] [--out DIR]
                              accuracy --scene tilt|point-load|drag|slider|all [--knob K] [--seeds N]
                              report [--results DIR] [--out DIR]
 
@@ -15,7 +15,8 @@ restitution, bed or layer size; --knob: only those) against a converged referenc
 writes scene_accuracy.csv / .json / .png. Default engine: LIGGGHTS (else the reference DEM);
 the full configuration takes about an hour of one core.
 sampling: adaptive against full-factorial sampling on synthetic sliding-probability surfaces
-(no engine, seconds): iso-line error, runs, missed sliding; writes sampling.json / .csv.
+(no engine; the edge fit makes it minutes): iso-line error, runs, missed sliding; writes
+sampling.json / .csv.
 faults: kill -9, Ctrl-C and SIGTERM at random moments, full / read-only disks, damaged
 records and fuzzed study files against small reference studies (and LIGGGHTS once installed);
 writes faults.json with the counts (engines left running, records lost, tracebacks).
@@ -73,6 +74,8 @@ def parser() -> argparse.ArgumentParser:
                     help="accuracy --scene: packings per point (default 6, quick 2)")
     ap.add_argument("--reps", type=int, default=None,
                     help="sampling: random surfaces per family (default 400, quick 40)")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="sampling: processes running the settings side by side (default 1)")
     return ap
 
 
@@ -159,7 +162,9 @@ def main(argv: list[str] | None = None) -> int:
             reps = args.reps or (40 if args.quick else 400)
             if reps < 1:
                 raise InputError("--reps", f"{reps}; allowed: >= 1")
-            return sampling.main(reps, args.out, log)
+            if args.workers < 1:
+                raise InputError("--workers", f"{args.workers}; allowed: >= 1")
+            return sampling.main(reps, args.out, log, workers=args.workers)
         if args.command == "faults":
             return _faults(args, log)
         if args.scene is not None:

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from scipy import optimize, stats
 
-from granbench.study import sampling
+from granbench.study import edgefit, sampling
 
 # the paper's figure 3(a) grid: 7 x 8 points x 16 packings = 896 runs
 DT = (2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
@@ -98,31 +98,61 @@ class World:
             else "stopped"
 
 
+def oracle_runs(surface: Surface, first_repeats: int, level: float = 0.4) -> float:
+    """The fewest runs any design with a first pass of `first_repeats` packings at every grid
+    point could spend and still know each crossing as well as the full grid (same Fisher
+    information on the crossing's shift): an oracle that knows the true surface puts every
+    later run where one run tells most about a crossing. A run at x tells
+    phi'(x)^2 / (phi (1 - phi)) about the shift of the edge x lies on (the side of the peak);
+    the grid's information is that summed over its points times REPEATS. A bound, not a
+    design: it needs the crossings known in advance."""
+    xs = np.log10(np.array(P_STAR))
+    fine = np.linspace(-2.0, 2.0, 2001)
+    extra = 0.0
+    for dt in DT:
+        up, _down = surface.crossings(dt, level)
+        if math.isnan(up):
+            continue
+        f = np.array([surface.phi(dt, x) for x in fine])
+        peak = fine[int(np.argmax(f))]
+        slope = np.gradient(f, fine)
+        info = slope ** 2 / np.clip(f * (1.0 - f), 1e-12, None)
+        at_grid = np.interp(xs, fine, info)
+        for side in (fine < peak, fine > peak):
+            on = (xs < peak) if side[0] else (xs > peak)
+            need = (REPEATS - first_repeats) * at_grid[on].sum()
+            extra += need / info[side].max() if need > 0 else 0.0
+    return len(grid_points()) * first_repeats + extra
+
+
 def grid_points() -> list[dict[str, float]]:
     return [{"delta_theta_deg": dt, "p_star": p} for dt in DT for p in P_STAR]
 
 
-ESTIMATOR = "monotone"
+# the iso-line estimators compared, each applied to every design: "interp", the isotonic fit
+# of each side interpolated between neighbours (sampling.monotone_crossings, what the report's
+# iso.csv uses); "fit", the logistic edge fitted to every run (edgefit.edge_crossings)
+ESTIMATORS = ("interp", "fit")
 
 
 def estimates(tallies: dict[sampling.PointKey, sampling.Tally], level: float
-              ) -> dict[float, tuple[float, float, float]]:
-    """Per Delta-theta: (rising crossing, falling crossing, largest phi) from the tallies."""
+              ) -> dict[float, dict[str, Any]]:
+    """Per Delta-theta: each estimator's (rising crossing, falling crossing), and "top" the
+    largest phi, from the tallies."""
     rows: dict[float, list[tuple[float, int, int]]] = {}
     for p, t in tallies.items():
         d = dict(p)
         if t.n:
             rows.setdefault(d["delta_theta_deg"], []).append(
                 (math.log10(d["p_star"]), t.k, t.n))
+    data = {dt: tuple(list(v) for v in zip(*pts, strict=True)) for dt, pts in rows.items()}
+    fit = edgefit.diagram_crossings(data, level).crossings
     out = {}
-    for dt, pts in rows.items():
-        xs, ks, ns = (list(v) for v in zip(*pts, strict=True))
-        if ESTIMATOR == "monotone":
-            up, down = sampling.monotone_crossings(xs, ks, ns, level)
-        else:
-            up, down = sampling.crossings(xs, [k / n for k, n in zip(ks, ns, strict=True)],
-                                          level)
-        out[dt] = (up, down, max(k / n for k, n in zip(ks, ns, strict=True)))
+    for dt, (xs, ks, ns) in data.items():
+        rise, fall = fit[dt]
+        out[dt] = {"interp": sampling.monotone_crossings(xs, ks, ns, level),
+                   "fit": (rise.x, fall.x),
+                   "top": max(k / n for k, n in zip(ks, ns, strict=True))}
     return out
 
 
@@ -148,6 +178,7 @@ class Config:
     step: str = "fewest"
     resolution: float = 0.2
     bracket_repeats: int = 5
+    edge_resolution: float = 0.0
 
 
 # the settings before step, resolution and bracket_repeats existed, for comparison
@@ -160,7 +191,7 @@ def one_rep(cfg: Config, family: str, rep: int) -> dict[str, Any]:
     world = World(surface, rep, int(family == "island"))
     design = sampling.Design((cfg.level,), cfg.confidence, cfg.first_repeats, cfg.max_repeats,
                              cfg.max_runs, cfg.refine, cfg.step, cfg.resolution,
-                             cfg.bracket_repeats)
+                             cfg.bracket_repeats, cfg.edge_resolution)
     plan = sampling.replay(design, grid_points(), world.outcome)
     grid = full_grid(world, REPEATS)
     # a full grid spending what the adaptive design spent, spread evenly
@@ -174,11 +205,14 @@ def one_rep(cfg: Config, family: str, rep: int) -> dict[str, Any]:
         row: dict[str, Any] = {"rep": rep, "family": family, "delta_theta_deg": dt,
                                "true_up": truth[0], "true_down": truth[1]}
         for name, e in est.items():
-            up, down, top = e.get(dt, (math.nan, math.nan, math.nan))
-            row.update({f"{name}_up": up, f"{name}_down": down,
-                        f"{name}_slides": bool(top >= cfg.level)})
+            got = e.get(dt, {"top": math.nan})
+            for how in ESTIMATORS:
+                up, down = got.get(how, (math.nan, math.nan))
+                row.update({f"{name}_{how}_up": up, f"{name}_{how}_down": down})
+            row[f"{name}_slides"] = bool(got["top"] >= cfg.level)
         rows.append(row)
     return {"rows": rows, "runs": plan.runs, "rounds": plan.round + 1, "reason": plan.reason,
+            "oracle_runs": oracle_runs(surface, cfg.first_repeats, cfg.level),
             "refined": len(plan.refined), "even_repeats": even,
             "surface": asdict(surface)}
 
@@ -203,38 +237,55 @@ def summarize(reps: list[dict[str, Any]], cfg: Config, family: str) -> dict[str,
                            "run_ratio_median": float(np.median(ratio)),
                            "run_ratio_p5_p95": [float(v) for v in np.percentile(ratio, [5, 95])],
                            "rounds_mean": float(np.mean([r["rounds"] for r in reps])),
+                           # the information bound (oracle_runs): fewest runs to match the grid
+                           "oracle_runs_median": float(np.median([r["oracle_runs"]
+                                                                  for r in reps])),
+                           "oracle_run_ratio_median_p5_p95": [float(v) for v in np.percentile(
+                               len(grid_points()) * REPEATS / np.array(
+                                   [r["oracle_runs"] for r in reps]), [50, 5, 95])],
                            "refined_points_mean": float(np.mean([r["refined"] for r in reps])),
                            "stop_reasons": {k: int(v) for k, v in pd.Series(
                                [r["reason"] for r in reps]).value_counts().items()}}
     has = rows.true_up.notna()
     out["rows_with_isoline"] = int(has.sum())
-    for name in ("adaptive", "grid", "grid_same_runs"):
-        errs = np.concatenate([(rows[f"{name}_{side}"] - rows[f"true_{side}"])[has].to_numpy()
+
+    def errors(frame: pd.DataFrame, col: str) -> np.ndarray:
+        return np.concatenate([(frame[f"{col}_{side}"] - frame[f"true_{side}"]).to_numpy()
                                for side in ("up", "down")])
-        found = np.isfinite(errs)
-        out[name] = {"rms_error_decades": _rms(errs[found]),
-                     "median_abs_error_decades": float(np.median(np.abs(errs[found])))
-                     if found.any() else math.nan,
-                     "crossings_not_found": int((~found).sum()),
-                     "crossings_true": int(len(errs))}
-    # paired spread of the error ratio: bootstrap over repetitions
-    per_rep = []
-    for rep in reps:
-        r = pd.DataFrame(rep["rows"])
-        r = r[r.true_up.notna()]
-        e = {n: np.concatenate([(r[f"{n}_{s}"] - r[f"true_{s}"]).to_numpy()
-                                for s in ("up", "down")]) for n in ("adaptive", "grid")}
-        both = np.isfinite(e["adaptive"]) & np.isfinite(e["grid"])
-        per_rep.append((np.sum(e["adaptive"][both] ** 2), np.sum(e["grid"][both] ** 2),
-                        both.sum()))
-    sq = np.array(per_rep)
-    if sq[:, 2].sum():
-        boot = stats.bootstrap((np.arange(len(sq)),), lambda i: np.sqrt(
-            sq[i, 0].sum() / sq[i, 1].sum()), n_resamples=2000, vectorized=False,
+    for name in ("adaptive", "grid", "grid_same_runs"):
+        out[name] = {}
+        for how in ESTIMATORS:
+            errs = errors(rows[has], f"{name}_{how}")
+            found = np.isfinite(errs)
+            out[name][how] = {"rms_error_decades": _rms(errs[found]),
+                              "median_abs_error_decades": float(np.median(np.abs(errs[found])))
+                              if found.any() else math.nan,
+                              "crossings_not_found": int((~found).sum()),
+                              "crossings_true": int(len(errs))}
+    # error ratios with a paired spread (bootstrap over repetitions): adaptive over grid with
+    # the same estimator, and each design's fit over its own interpolation
+    pairs = {f"adaptive_over_grid_{how}": (f"adaptive_{how}", f"grid_{how}")
+             for how in ESTIMATORS}
+    pairs.update({f"{name}_fit_over_interp": (f"{name}_fit", f"{name}_interp")
+                  for name in ("adaptive", "grid")})
+    pairs["adaptive_fit_over_grid_interp"] = ("adaptive_fit", "grid_interp")
+    out["error_ratio"], out["error_ratio_95ci"] = {}, {}
+    by_rep = [g[g.true_up.notna()] for _, g in rows.groupby("rep", sort=True)]
+    for label, (a, b) in pairs.items():
+        sq = []
+        for r in by_rep:
+            ea, eb = errors(r, a), errors(r, b)
+            both = np.isfinite(ea) & np.isfinite(eb)
+            sq.append((np.sum(ea[both] ** 2), np.sum(eb[both] ** 2), both.sum()))
+        s = np.array(sq)
+        if not s[:, 2].sum():
+            continue
+        boot = stats.bootstrap((np.arange(len(s)),), lambda i, s=s: np.sqrt(
+            s[i, 0].sum() / s[i, 1].sum()), n_resamples=2000, vectorized=False,
             random_state=np.random.default_rng(cfg.seed), method="percentile")
-        out["error_ratio_adaptive_over_grid"] = float(np.sqrt(sq[:, 0].sum() / sq[:, 1].sum()))
-        out["error_ratio_95ci"] = [float(boot.confidence_interval.low),
-                                   float(boot.confidence_interval.high)]
+        out["error_ratio"][label] = float(np.sqrt(s[:, 0].sum() / s[:, 1].sum()))
+        out["error_ratio_95ci"][label] = [float(boot.confidence_interval.low),
+                                          float(boot.confidence_interval.high)]
     # sliding the full grid finds (some point with phi_hat >= level in a row) but not adaptive
     found_grid = rows.grid_slides
     out["rows_grid_finds_sliding"] = int(found_grid.sum())
@@ -244,6 +295,22 @@ def summarize(reps: list[dict[str, Any]], cfg: Config, family: str) -> dict[str,
     out["surfaces_grid_finds_sliding"] = int(per_rep_found.sum())
     out["surfaces_adaptive_misses_all_sliding"] = int((per_rep_found & ~per_rep_adapt).sum())
     return out
+
+
+def summary_line(s: dict[str, Any]) -> str:
+    return (f"{s['family']}: {s['adaptive_runs_mean']:.0f} runs vs {s['grid_runs']} "
+            f"(ratio {s['run_ratio_median']:.2f}, 5-95 % {s['run_ratio_p5_p95'][0]:.2f}-"
+            f"{s['run_ratio_p5_p95'][1]:.2f}; information bound "
+            f"{s['oracle_run_ratio_median_p5_p95'][0]:.2f}); rms iso-line error [decades] "
+            + "; ".join(
+                f"{how}: adaptive {s['adaptive'][how]['rms_error_decades']:.3f}, grid "
+                f"{s['grid'][how]['rms_error_decades']:.3f}, same-runs grid "
+                f"{s['grid_same_runs'][how]['rms_error_decades']:.3f}, ratio "
+                f"{s['error_ratio'].get(f'adaptive_over_grid_{how}', math.nan):.2f}"
+                for how in ESTIMATORS) + "; misses "
+            f"{s['rows_adaptive_misses_sliding']}/{s['rows_grid_finds_sliding']} rows, "
+            f"{s['surfaces_adaptive_misses_all_sliding']}/{s['surfaces_grid_finds_sliding']} "
+            "surfaces")
 
 
 def run(cfg: Config, log=print) -> tuple[dict[str, Any], list[dict[str, Any]]]:
@@ -260,15 +327,7 @@ def run(cfg: Config, log=print) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         for rep in reps:
             for r in rep["rows"]:
                 rows.append({**r, "runs": rep["runs"]})
-        log(f"{family}: {s['adaptive_runs_mean']:.0f} runs vs {s['grid_runs']} "
-            f"(ratio {s['run_ratio_median']:.2f}, 5-95 % {s['run_ratio_p5_p95'][0]:.2f}-"
-            f"{s['run_ratio_p5_p95'][1]:.2f}); rms iso-line error adaptive "
-            f"{s['adaptive']['rms_error_decades']:.3f}, grid "
-            f"{s['grid']['rms_error_decades']:.3f}, same-runs grid "
-            f"{s['grid_same_runs']['rms_error_decades']:.3f} decades; misses "
-            f"{s['rows_adaptive_misses_sliding']}/{s['rows_grid_finds_sliding']} rows, "
-            f"{s['surfaces_adaptive_misses_all_sliding']}/{s['surfaces_grid_finds_sliding']} "
-            "surfaces")
+        log(summary_line(s))
     doc["wall_s"] = time.perf_counter() - t0
     return doc, rows
 
@@ -289,18 +348,49 @@ def write(out, doc: dict[str, Any], rows: list[dict[str, Any]]) -> list:
     return paths
 
 
-def main(reps: int, out, log=print, budget_ratio: float = 3.0) -> int:
+EDGE = {"edge_resolution": 0.1}  # the current settings plus the fitted-crossing rule
+EDGE_FINE = {"edge_resolution": 0.06}
+
+
+def _run_quiet(cfg: Config) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    return run(cfg, log=lambda m: None)
+
+
+def main(reps: int, out, log=print, budget_ratio: float = 3.0, workers: int = 1) -> int:
     """The unconstrained design (it stops when every point is decided or capped) and the same
     design held to a budget of the full grid's runs / `budget_ratio`, each with the current
-    settings and with the `PREVIOUS` ones (no step, resolution or bracket_repeats rule)."""
+    settings and with the `PREVIOUS` ones (no step, resolution or bracket_repeats rule); and
+    the current settings with the fitted-crossing rule (`EDGE`, `EDGE_FINE`). The settings
+    run in `workers` processes (each a pure function of its configuration)."""
+    from concurrent.futures import ProcessPoolExecutor
+
     budget = int(len(grid_points()) * REPEATS / budget_ratio)
-    doc, rows = run(Config(reps=reps), log)
-    log(f"with a budget of {budget} runs ({budget_ratio:g}x fewer than the grid):")
-    doc["budget_limited"], _ = run(Config(reps=reps, max_runs=budget), log)
-    log("previous settings " + ", ".join(f"{k} = {v}" for k, v in PREVIOUS.items()) + ":")
-    doc["previous"], _ = run(Config(reps=reps, **PREVIOUS), log)
-    log(f"previous settings with a budget of {budget} runs:")
-    doc["previous_budget_limited"], _ = run(Config(reps=reps, max_runs=budget, **PREVIOUS), log)
+    configs = {"families": Config(reps=reps),
+               "budget_limited": Config(reps=reps, max_runs=budget),
+               "previous": Config(reps=reps, **PREVIOUS),
+               "previous_budget_limited": Config(reps=reps, max_runs=budget, **PREVIOUS),
+               "edge": Config(reps=reps, **EDGE),
+               "edge_fine": Config(reps=reps, **EDGE_FINE)}
+    labels = {"families": "current settings",
+              "budget_limited": f"with a budget of {budget} runs ({budget_ratio:g}x fewer "
+                                "than the grid)",
+              "previous": "previous settings " + ", ".join(f"{k} = {v}"
+                                                         for k, v in PREVIOUS.items()),
+              "previous_budget_limited": f"previous settings with a budget of {budget} runs",
+              "edge": f"current settings and edge_resolution = {EDGE['edge_resolution']}",
+              "edge_fine": f"current settings and edge_resolution = "
+                           f"{EDGE_FINE['edge_resolution']}"}
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        done = dict(zip(configs, pool.map(_run_quiet, configs.values()), strict=True))
+    doc, rows = done["families"]
+    for name, (part, _rows) in done.items():
+        log(labels[name] + ":")
+        for s in part["families"]:
+            log(summary_line(s))
+        if name != "families":
+            doc[name] = part
+    doc["wall_s"] = time.perf_counter() - t0
     for path in write(out, doc, rows):
         log(str(path))
     return 0

@@ -98,7 +98,8 @@ def write_progress(store: Store, engine: str, plan: sampling.Plan, design: sampl
                    "runs_before": plan.runs - (len(plan.tasks) - len(plan.todo)),
                    "round_runs": len(plan.tasks), "round_ids": ids,
                    "points": len(plan.tallies), "refined": len(plan.refined),
-                   "undecided": len(plan.undecided(design))}
+                   "undecided": len(plan.undecided(design)),
+                   "bed_fails": len(plan.bed_fails(design))}
     tmp = path.with_suffix(f".tmp{os.getpid()}")
     tmp.write_text(json.dumps(doc, indent=1))
     os.replace(tmp, path)
@@ -131,7 +132,9 @@ def run_adaptive(study: Study, engine: str, version: str, pool: Pool, store: Sto
         if plan.finished:
             log(f"{engine}: adaptive design finished after round {plan.round}, {plan.runs} "
                 f"runs of {design.max_runs}, {len(plan.tallies)} points "
-                f"({len(plan.refined)} added): {REASONS[plan.reason]}")
+                f"({len(plan.refined)} added" + (f", {len(plan.bed_fails(design))} closed as "
+                                                 "bed_fails" if design.bed_fail_runs else "")
+                + f"): {REASONS[plan.reason]}")
             return
         seeds = sorted({s for _, s in plan.todo})
         tilts = [outcomes.tilt(s) for s in seeds if not outcomes.theta(s)[0]]

@@ -90,13 +90,15 @@ def diagram(phi: pd.DataFrame, keys: list[str], title: str, path: Path,
         for r in phi.itertuples():
             y = math.log10(r.p_star)
             u, b = int(getattr(r, "undecided", 0)), int(getattr(r, "bed_failed", 0))
-            note = f"{r.n}" + (f" u{u}" if u else "") + (f" b{b}" if b else "")
+            note = f"{r.n}" + (f" u{u}" if u else "") + (f" b{b}" if b else "") + (
+                " closed" if getattr(r, "bed_fails", False) else "")
             ax.annotate(note, (r.delta_theta_deg, y), xytext=(7, 5), textcoords="offset points",
                         fontsize=6, color="firebrick" if u or b else "black", zorder=5)
             if u or b:
                 ax.scatter([r.delta_theta_deg], [y], s=170, facecolors="none",
                            edgecolors="firebrick", linewidths=1.2, zorder=4)
-        n_note = "; numbers: decided runs per point (u: undecided, b: bed failed)"
+        n_note = ("; numbers: decided runs per point (u: undecided, b: bed failed; closed: "
+                  "mostly bed failed)")
         if len(xs) > 1 and len(ys) > 1:
             z = np.ma.masked_invalid(grid.to_numpy(float))
             cs = ax.contour(xs, ys, z, levels=[0.2, 0.4, 0.6, 0.8], colors="k", linewidths=1.0)

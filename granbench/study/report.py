@@ -26,7 +26,8 @@ from granbench.study.analysis import (
     sliding_probability,
     threshold_curve,
 )
-from granbench.study.sampling import monotone_crossings
+from granbench.study.edgefit import diagram_crossings
+from granbench.study.sampling import Design, Tally, bed_fails, monotone_crossings
 from granbench.study.spec import tilt_kind
 from granbench.study.store import Store
 
@@ -78,7 +79,8 @@ def slider_section(spec: dict[str, Any], runs: pd.DataFrame, keys: list[str],
                    theta_a: float | None, out: Path, title: str, ant: bool) -> str:
     """phi.csv and p_star_s.csv (with an engine column), diagram.png (the first engine) and
     diagram-<engine>.png for the others."""
-    phi = _by_engine(runs, lambda g: sliding_probability(g, keys))
+    phi = closed_points(_by_engine(runs, lambda g: sliding_probability(g, keys)),
+                        spec.get("sampling") or {})
     phi.to_csv(out / "phi.csv", index=False)
     two_d = {"delta_theta_deg", "p_star"} <= set(keys)
     ps = _by_engine(runs, p_star_s) if two_d else pd.DataFrame()
@@ -124,22 +126,48 @@ def slider_section(spec: dict[str, Any], runs: pd.DataFrame, keys: list[str],
                     "back below each level at each Delta-theta: phi is fitted rising up to its "
                     "largest value and falling after it (isotonic regression weighted by each "
                     "point's packings), then interpolated linearly in log10 P*; empty: no "
-                    "crossing on that side.</p>" + _table(iso))
+                    "crossing on that side. *_fit: a logistic edge fitted to every run (one "
+                    "edge width per side shared by the rows), posterior mean with its 95 % "
+                    "interval (lo, hi; docs/sampling.md).</p>" + _table(iso))
     return (text + "".join(body) + "<h2>Sliding probability (Wilson 95 % intervals; n: "
             "packings of each point)</h2>" + _table(phi))
 
 
+def closed_points(phi: pd.DataFrame, sampling: dict[str, Any]) -> pd.DataFrame:
+    """phi with a `bed_fails` column when the adaptive design closes points whose runs are
+    mostly bed_failed (study.bed_fail_runs): the design's own rule on the recorded runs."""
+    if not sampling.get("bed_fail_runs") or not len(phi):
+        return phi
+    design = Design(confidence=float(sampling["confidence"]),
+                    bed_fail_runs=int(sampling["bed_fail_runs"]))
+    runs = phi.n + phi.undecided + phi.bed_failed + phi.failed
+    return phi.assign(bed_fails=[bed_fails(Tally(int(r), int(n), int(k), int(b)), design)
+                                 for r, n, k, b in zip(runs, phi.n, phi.slid, phi.bed_failed,
+                                                       strict=True)])
+
+
 def iso_lines(phi: pd.DataFrame, levels: list[float]) -> pd.DataFrame:
     """Per Delta-theta and level: the P* where phi rises through it and where it falls back,
-    from every point with its own packings (sampling.monotone_crossings)."""
+    from every point with its own packings: interpolated (sampling.monotone_crossings) and
+    from the edge fit with its 95 % interval (edgefit.diagram_crossings, the whole engine's
+    rows at once: they share the edge width)."""
     rows = []
-    for dt, g in phi[phi.n > 0].groupby("delta_theta_deg", sort=True):
-        x = np.log10(g.p_star.to_numpy(float))
-        for level in levels:
-            up, down = monotone_crossings(list(x), list(g.slid), list(g.n), level)
-            rows.append({"delta_theta_deg": float(dt), "level": level,
+    groups = {float(dt): g for dt, g in phi[phi.n > 0].groupby("delta_theta_deg", sort=True)}
+    data = {dt: (list(np.log10(g.p_star.to_numpy(float))), list(g.slid), list(g.n))
+            for dt, g in groups.items()}
+    for level in levels:
+        fit = diagram_crossings(data, level).crossings if data else {}
+        for dt, g in groups.items():
+            up, down = monotone_crossings(*data[dt], level)
+            rise, fall = fit[dt]
+            rows.append({"delta_theta_deg": dt, "level": level,
                          "p_star_rise": 10 ** up, "p_star_fall": 10 ** down,
+                         "p_star_rise_fit": 10 ** rise.x, "p_star_rise_lo": 10 ** rise.lo,
+                         "p_star_rise_hi": 10 ** rise.hi,
+                         "p_star_fall_fit": 10 ** fall.x, "p_star_fall_lo": 10 ** fall.lo,
+                         "p_star_fall_hi": 10 ** fall.hi,
                          "points": len(g), "packings": int(g.n.sum())})
+    rows.sort(key=lambda r: r["delta_theta_deg"])  # stable: levels in order in each row
     return pd.DataFrame(rows)
 
 

@@ -54,6 +54,10 @@ class Design:
     resolution: float = 0.0  # an undecided point stops at this Wilson half-width (0: never)
     # (except the largest estimate of its row)
     bracket_repeats: int = 0  # packings at least of a final bracket's ends (0: none)
+    edge_resolution: float = 0.0  # once nothing else asks for packings, more go next to a
+    # fitted crossing whose interval is wider than +- this [decades of P*] (0: never)
+    bed_fail_runs: int = 0  # a point with at least this many runs, most of them bed_failed
+    # (Wilson lower bound of the fraction above 1/2), gets no more packings (0: never)
 
     def first_pass(self, n_points: int) -> int:
         return n_points * self.first_repeats
@@ -64,6 +68,7 @@ class Tally:
     runs: int = 0  # settled runs (seeds 0 .. runs-1 given)
     n: int = 0  # decided runs
     k: int = 0  # slid
+    bed: int = 0  # bed_failed: the bed moved by itself before the slider could say anything
 
     @property
     def phi(self) -> float:
@@ -87,7 +92,11 @@ class Plan:
         return not self.todo
 
     def undecided(self, design: Design) -> list[PointKey]:
-        return [p for p, t in self.tallies.items() if not decided(t, design)]
+        return [p for p, t in self.tallies.items()
+                if not decided(t, design) and not bed_fails(t, design)]
+
+    def bed_fails(self, design: Design) -> list[PointKey]:
+        return [p for p, t in self.tallies.items() if bed_fails(t, design)]
 
 
 def key_of(point: dict[str, Any]) -> PointKey:
@@ -107,6 +116,14 @@ def decided(t: Tally, design: Design) -> bool:
     """Whether the point's interval lies wholly on one side of every level."""
     lo, hi = interval(t.k, t.n, design.confidence)
     return all(not lo <= level <= hi for level in design.levels)
+
+
+def bed_fails(t: Tally, design: Design) -> bool:
+    """Whether a point is closed because its bed fails: at least `bed_fail_runs` runs, and
+    the Wilson lower bound (at `confidence`) of their bed_failed fraction above 1/2. Such a
+    point decides little per packing, whatever its phi; it gets no more of them."""
+    return bool(design.bed_fail_runs) and t.runs >= design.bed_fail_runs and interval(
+        t.bed, t.runs, design.confidence)[0] > 0.5
 
 
 def fewest_more(t: Tally, design: Design) -> int:
@@ -221,6 +238,36 @@ def superseded(points: list[PointKey], tallies: dict[PointKey, Tally], design: D
     return near - bracket
 
 
+def wide_edges(points: list[PointKey], tallies: dict[PointKey, Tally], design: Design
+               ) -> list[PointKey]:
+    """The points on either side of every fitted crossing (edgefit.diagram_crossings at the
+    design's confidence) whose interval is wider than +- `edge_resolution`, below their cap;
+    widest first."""
+    from granbench.study.edgefit import diagram_crossings
+
+    rows = {r: [p for p in row if tallies[p].n] for r, row in _rows(points).items()}
+    data = {r: ([math.log10(dict(p)[P_KEY]) for p in row], [tallies[p].k for p in row],
+                [tallies[p].n for p in row]) for r, row in rows.items() if row}
+    out: list[tuple[float, PointKey]] = []
+    for level in design.levels:
+        fit = diagram_crossings(data, level, design.confidence).crossings
+        for r, edges in fit.items():
+            xs = data[r][0]
+            for e in edges:
+                half = (e.hi - e.lo) / 2
+                if not half > design.edge_resolution:
+                    continue
+                left = [i for i, x in enumerate(xs) if x <= e.x]
+                right = [i for i, x in enumerate(xs) if x > e.x]
+                near = ([left[-1]] if left else []) + ([right[0]] if right else [])
+                out += [(-half, rows[r][i]) for i in near
+                        if tallies[rows[r][i]].runs < design.max_repeats
+                        and not bed_fails(tallies[rows[r][i]], design)]
+    seen: set[PointKey] = set()
+    return [p for _, p in sorted(out, key=lambda o: o[0])
+            if not (p in seen or seen.add(p))]
+
+
 def next_round(design: Design, points: list[PointKey], tallies: dict[PointKey, Tally],
                used: int, min_gap: float, n_grid: int | None = None
                ) -> tuple[list[Task], list[PointKey], str]:
@@ -235,7 +282,7 @@ def next_round(design: Design, points: list[PointKey], tallies: dict[PointKey, T
     tops = row_tops(points, tallies) if design.resolution else set()
     for i, p in enumerate(points):
         t = tallies[p]
-        if t.n == 0 or p in dropped:
+        if t.n == 0 or p in dropped or bed_fails(t, design):
             continue  # (no decided run after a pass: it will not learn)
         short = design.bracket_repeats - t.runs if p in ends else 0  # packings it lacks
         undecided = not decided(t, design)
@@ -253,6 +300,9 @@ def next_round(design: Design, points: list[PointKey], tallies: dict[PointKey, T
     for j, (_change, p) in enumerate(new):
         wants.append((-1.0, len(points) + j, p, min(design.first_repeats,
                                                      design.max_repeats)))
+    if not wants and design.edge_resolution:
+        wants = [(-1.0, j, p, min(design.first_repeats, design.max_repeats - tallies[p].runs))
+                 for j, p in enumerate(wide_edges(points, tallies, design))]
     if not wants:
         return [], [], "cap" if capped else "decided"
     budget = design.max_runs - used
@@ -295,6 +345,7 @@ def replay(design: Design, grid: list[dict[str, Any]], outcome: OutcomeFn) -> Pl
             if o in DECIDED:
                 t.n += 1
                 t.k += o == "slid"
+            t.bed += o == "bed_failed"
         used += len(tasks)
         tasks, added, reason = next_round(design, points, tallies, used, gap, len(grid))
         if not tasks:

@@ -17,6 +17,8 @@
     # step = "fewest"           #   per round: the fewest packings that could decide a point
     # resolution = 0.2          #   an undecided point stops at this interval half-width
     # bracket_repeats = 5       #   packings at least of either end of a final bracket
+    # edge_resolution = 0.05    #   then more next to fitted crossings wider than this
+    # bed_fail_runs = 3         #   close a point whose runs are mostly bed_failed
     [fixed]                     # scene parameters shared by every run
     length_d = 12.0
     [grid]                      # lists of values; every combination is a grid point
@@ -50,9 +52,9 @@ from granbench.study.sampling import Design
 
 STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out", "nprocs",
               "sampling", "levels", "confidence", "first_repeats", "max_runs", "refine",
-              "step", "resolution", "bracket_repeats"}
+              "step", "resolution", "bracket_repeats", "edge_resolution", "bed_fail_runs"}
 ADAPTIVE_KEYS = ("levels", "confidence", "first_repeats", "max_runs", "refine", "step",
-                 "resolution", "bracket_repeats")
+                 "resolution", "bracket_repeats", "edge_resolution", "bed_fail_runs")
 SWEEPABLE_SCENES = ("slider", "point-load", "drag")
 # how each scene gets its avalanche angle: measured by the tilt scene on the run's own 3D bed
 # ("tilt": the tilt scene, or point-tilt for the 2D layer), or a number; drag is horizontal
@@ -242,8 +244,14 @@ def _design(path: Path, head: dict[str, Any], scene: str, grid: dict[str, list[A
                              "a half-width of phi's interval")
     bracket = _int(path, "bracket_repeats", head.get("bracket_repeats", 0), 0, repeats,
                    " (at most study.repeats)")
+    edge = head.get("edge_resolution", 0.0)
+    if isinstance(edge, bool) or edge != 0:
+        edge = _number(path, "edge_resolution", edge, 0.0, 1.0,
+                       "a half-width of the fitted crossing's interval in decades of P*")
+    bed = _int(path, "bed_fail_runs", head.get("bed_fail_runs", 0), 0, repeats,
+               " (at most study.repeats)")
     return Design(tuple(sorted(set(levels))), confidence, first, repeats, budget, refine,
-                  step, float(resolution), bracket)
+                  step, float(resolution), bracket, float(edge), bed)
 
 
 def load(path: Path, engine: str | None = None, out: str | None = None,
