@@ -14,12 +14,12 @@ point enters as a binomial k of its own n decided runs.
 Why not maximum likelihood: a grid row rarely has more than one point inside an edge, and a
 step (w -> 0) placed exactly at that point fits it perfectly, so the likelihood always
 prefers the narrowest edge and the crossing collapses onto the point. The fit is therefore
-Bayesian on a grid: x_c uniform over its side's range of x, A uniform in (level, 1), w
-log-uniform in [W_MIN, W_MAX] and shared by all rising sides of the diagram (and one by all
-falling sides), since the other rows tell how wide an edge is. Integrating over x_c charges a
-narrow edge for the narrow range of x_c that fits it. The crossing is the posterior mean of
-x_c (the estimate of least squared error under the prior), its interval the equal-tailed
-posterior interval.
+Bayesian on a grid: x_c uniform where the side's data put it (`_range`), A uniform in
+(level, 1), w log-uniform in [W_MIN, W_MAX] and shared by all rising sides of the diagram
+(and one by all falling sides), since the other rows tell how wide an edge is. Integrating
+over x_c charges a narrow edge for the narrow range of x_c that fits it. The crossing is the
+posterior mean of x_c (the estimate of least squared error under the prior), its interval
+the equal-tailed posterior interval.
 
 Degenerate sides:
 - no point of the side at phi >= level, or none below it: no crossing in the row's range
@@ -83,9 +83,10 @@ def _split(xs, ks, ns, level: float) -> tuple[Side | None, Side | None]:
 
 
 def _range(side: Side, level: float) -> tuple[float, float]:
-    """Where x_c can lie: from the point before the first that slid at all (every point
-    further out is a zero, and zeros an edge width or more from x_c barely move the
-    likelihood) up to the first point at phi >= level after the last one below it."""
+    """Where x_c can lie (its prior range): from the point before the first that slid at all
+    (every point further out is a zero too) to the point after the first one at phi >= level
+    past the last one below it (one more point: a noisy 7/16 may still lie below the edge).
+    Outside, the posterior is negligible; the grid of x_c stays fine where it matters."""
     x, k, n = side
     phi = k / n
     first = int(np.flatnonzero(k > 0)[0])
