@@ -38,8 +38,10 @@ def _calibration() -> list[str]:
 
 def _sampling() -> list[str]:
     fam = {f["family"]: f for f in _json("bench/results/sampling.json")["families"]}
+    bound = fam["window"]["oracle_run_ratio_median_p5_p95"][0]
     return [f"{fam['window']['run_ratio_mean']:.1f}x (wide window",
-            f"{fam['island']['run_ratio_mean']:.1f}x (islands)"]
+            f"{fam['island']['run_ratio_mean']:.1f}x (islands)",
+            f"a median {bound:.2f}x on the window"]
 
 
 def _drag() -> list[str]:
