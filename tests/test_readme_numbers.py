@@ -80,8 +80,15 @@ def _faults() -> list[str]:
             f"{f['fuzz_tracebacks']} tracebacks in {f['fuzzed_files']} fuzzed study files"]
 
 
-@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _fig3a, _faults],
-                         ids=["calibration", "sampling", "drag", "paper-fig3a", "faults"])
+def _engines() -> list[str]:
+    d = _json("bench/results/lammps-speed.json")
+    return [f"at {d['ratio_to_liggghts']['lammps']:.2f}x LIGGGHTS' particle-steps per CPU-second "
+            f"on the same {d['n_grains']}-grain pour"]
+
+
+@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _fig3a, _faults, _engines],
+                         ids=["calibration", "sampling", "drag", "paper-fig3a", "faults",
+                              "engines"])
 def test_the_readme_quotes_the_results_files(source):
     missing = [s for s in source() if " ".join(s.split()) not in README]
     assert not missing, f"README.md does not quote (stale?): {missing}"
