@@ -67,6 +67,8 @@ class Fused2D:
     (group by group). The simulation's and the groups' shear arrays are views of one
     buffer here, so the history transfer at rebuilds stays theirs."""
 
+    live = True  # always used once built (the 3D kernel may step aside: fused3d)
+
     def __init__(self, model: str):
         self.hertz = model == "hertz"
         self.m = self.mt = 0

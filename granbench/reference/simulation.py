@@ -2,7 +2,8 @@
 
 One step costs a fixed number of whole-array numpy operations on the touching pairs; there is
 no Python loop over particles or contacts (only over the few walls and rigid bodies).
-In 2D the pairs and the walls go through granbench.reference.fused2d in one batch.
+The pairs and the walls go through one batch: granbench.reference.fused2d in 2D,
+granbench.reference.fused3d in 3D (unless so few pairs that the scalar path is cheaper).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granbench.reference import fused2d, integrate, tiny
+from granbench.reference import fused2d, fused3d, integrate, tiny
 from granbench.reference.contacts import ContactLaw, contact_forces
 from granbench.reference.neighbours import NeighbourList
 from granbench.reference.particles import Particles
@@ -79,10 +80,16 @@ class Simulation:
         self.all_pairs = p.n <= ALL_PAIRS_N
         self.scalar = d == 3
         # 2D: pairs and walls in one batch (granbench.reference.fused2d)
-        self.fused = (fused2d.Fused2D(pair_law.model)
-                      if fused2d.applies(d, pair_law, [g.law for g in self.wall_groups])
-                      else None)
+        wall_laws = [g.law for g in self.wall_groups]
+        self.fused: fused2d.Fused2D | fused3d.Fused3D | None = None
+        if fused2d.applies(d, pair_law, wall_laws):
+            self.fused = fused2d.Fused2D(pair_law.model)
+        elif fused3d.applies(d, pair_law, wall_laws) and not self.all_pairs:
+            # 3D: pairs and walls in one batch (granbench.reference.fused3d)
+            self.fused = fused3d.Fused3D(pair_law.model, tiny.MAX_CONTACTS,
+                                         fused3d.MARGIN * skin)
         self._plen = [float(self.nl.length[k]) if self.periodic[k] else None for k in range(d)]
+        self._image_safe = fused3d.image_safe(self._plen, p.radius, skin)
         self.time, self.nstep = 0.0, 0
         self.frames: list[dict[str, np.ndarray]] = []
         self._touch = (np.zeros(0, np.int64),) * 2 + (np.zeros(0),)
@@ -122,9 +129,14 @@ class Simulation:
         self.meff = 1.0 / (self.inv_cm[nl.pi] + self.inv_cm[nl.pj])
         if self.mu_table is not None:
             self.mu = self.mu_table[self.kind[nl.pi], self.kind[nl.pj]]
-        if self.fused is not None:
+        if isinstance(self.fused, fused2d.Fused2D):
             self.shear = self.fused.build(nl.pi, nl.pj, self.law, self.reff, self.meff,
                                           self.shear, self.wall_groups, r, self.wall_meff)
+        elif self.fused is not None:
+            self.shear, self.roll = self.fused.build(
+                nl.pi, nl.pj, self.law, self.reff, self.meff, self.mu, self.shear, self.roll,
+                self.wall_groups, r, self.wall_meff, p.x, self.dt,
+                nl.minimum_image if self.periodic.any() else None, self._image_safe)
 
     def adopt_history(self, old: Simulation) -> None:
         """Take over the contact history (shear, rolling) of `old`, a simulation of this one's
@@ -145,7 +157,7 @@ class Simulation:
         saved = [(self.shear.copy(), self.roll.copy())] + [
             (g.shear.copy(), g.roll.copy()) for g in self.wall_groups]
         self.compute_forces()
-        # in place: in 2D the shear arrays are views into the fused kernel's buffer
+        # in place: the history arrays are views into the fused kernel's buffers
         for (sh, ro), (sh0, ro0) in zip([(self.shear, self.roll)] + [
                 (g.shear, g.roll) for g in self.wall_groups], saved, strict=True):
             sh[...] = sh0
@@ -164,10 +176,16 @@ class Simulation:
         p = self.p
         f = p.ext_force + self.gravity_at(self.time)[:, None] * self.mass_g
         t = np.zeros_like(p.w)
-        if self.fused is not None:
-            dn, self._wall_overlap = self.fused.forces(
-                self.state, self.dt, f, t,
-                self.nl.minimum_image if self.periodic.any() else None)
+        if self.fused is not None and self.fused.live:
+            if isinstance(self.fused, fused2d.Fused2D):
+                dn, self._wall_overlap = self.fused.forces(
+                    self.state, self.dt, f, t,
+                    self.nl.minimum_image if self.periodic.any() else None)
+            else:
+                pi, pj, dn, self._wall_overlap = self.fused.forces(self.state, f, t)
+                self._touch = (pi, pj, dn)
+                self.f, self.t = f, t
+                return
             self._touch = (self.nl.pi, self.nl.pj, dn)
             self.f, self.t = f, t
             return
