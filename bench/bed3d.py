@@ -121,12 +121,18 @@ def tile_x(bed: Bed3D) -> Bed3D:
                  bed.settle_steps, bed.settled, bed.ke_per_grain_J, 0.0)
 
 
-def timed_simulation(bed: Bed3D) -> Simulation:
-    return simulation(bed.x, bed.radius, bed.lx, bed.ly, bed.lz)
+def timed_simulation(bed: Bed3D, generic: bool = False) -> Simulation:
+    """generic: the contact path without the fused 3D kernel (granbench.reference.fused3d),
+    for the before/after comparison; the same law up to rounding."""
+    sim = simulation(bed.x, bed.radius, bed.lx, bed.ly, bed.lz)
+    if generic:  # before any history exists: the generic path from here on
+        sim.fused = None
+    return sim
 
 
-def time_reference(bed: Bed3D, settle_steps: int, steps: int, reps: int) -> dict:
-    sim = timed_simulation(bed)
+def time_reference(bed: Bed3D, settle_steps: int, steps: int, reps: int,
+                   generic: bool = False) -> dict:
+    sim = timed_simulation(bed, generic)
     out = sim.run(settle_steps, 0, 1000)
     assert out.status == "ok", out.reason
     builds0 = sim.nl.builds
@@ -145,6 +151,7 @@ def time_reference(bed: Bed3D, settle_steps: int, steps: int, reps: int) -> dict
             / (steps * reps), "contacts": sim.n_contacts(),
             "contacts_per_sphere": 2 * sim.n_contacts() / n,
             "candidate_pairs": int(sim.nl.pi.size), "footprint_d": [bed.lx / D, bed.ly / D],
+            "contact_path": "generic" if sim.fused is None else type(sim.fused).__name__,
             "kinetic_energy_end_J": translational_ke(sim),
             "presettle": {"steps": bed.settle_steps, "settled": bed.settled,
                           "ke_per_grain_J": bed.ke_per_grain_J,

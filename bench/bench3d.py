@@ -42,6 +42,15 @@ def run(res: dict, sizes: list[int], settle: int, steps: int, reps: int, liggght
               f"{r['particle_steps_per_wall_s']:.3g} (wall); {r['contacts_per_sphere']:.2f} "
               f"contacts/sphere, {r['neighbour_builds_per_1000_steps']:.2f} builds/1000 "
               "steps", flush=True)
+    # before/after in the same run: the compared bed on the generic contact path
+    gen = res["reference_3d_generic"] = bed3d.time_reference(settled[n_cmp], settle, steps,
+                                                             reps, generic=True)
+    fused = next(r for r in res["reference_3d"] if r["n"] == n_cmp)
+    res["fused_3d_speedup"] = gen["best_cpu_s"] / fused["best_cpu_s"]
+    res["fused_3d_speedup_wall"] = gen["best_wall_s"] / fused["best_wall_s"]
+    print(f"reference 3D N={n_cmp} generic path: {gen['particle_steps_per_s']:.3g} "
+          f"particle-steps/s (CPU); fused/generic = {res['fused_3d_speedup']:.2f} (CPU), "
+          f"{res['fused_3d_speedup_wall']:.2f} (wall)", flush=True)
     mem = res["memory_3d"] = bed3d.memory(settled[max(sizes)])
     print(f"memory 3D N={mem['n']}: tracemalloc peak {mem['tracemalloc_peak_MB']:.1f} MB, "
           f"max RSS {mem['process_max_rss_MB']:.0f} MB (process so far)", flush=True)
@@ -73,9 +82,13 @@ def run(res: dict, sizes: list[int], settle: int, steps: int, reps: int, liggght
     res["ratio_3d_cpu"] = ref["particle_steps_per_s"] / lg_cpu
     res["ratio_3d_cpu_incl_settle"] = (ref["particle_steps_per_s"]
                                        / lg["particle_steps_per_cpu_s_incl_settle"])
+    res["ratio_3d_generic"] = gen["particle_steps_per_wall_s"] / lg["particle_steps_per_s"]
+    res["ratio_3d_cpu_generic"] = gen["particle_steps_per_s"] / lg_cpu
     print(f"liggghts 3D N={lg['n']}: {lg['particle_steps_per_s']:.3g} particle-steps/s "
           f"(loop wall), {lg_cpu:.3g} per CPU s; reference/liggghts = "
-          f"{res['ratio_3d']:.2f} (wall), {res['ratio_3d_cpu']:.2f} (CPU); KE at the end "
+          f"{res['ratio_3d']:.2f} (wall), {res['ratio_3d_cpu']:.2f} (CPU), generic path "
+          f"{res['ratio_3d_generic']:.2f} (wall), {res['ratio_3d_cpu_generic']:.2f} (CPU); "
+          "KE at the end "
           f"{ref['kinetic_energy_end_J']:.3g} J (reference), "
           f"{lg['kinetic_energy_end_J']:.3g} J (LIGGGHTS)", flush=True)
     return 0

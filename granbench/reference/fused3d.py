@@ -73,6 +73,7 @@ class Fused3D:
         self.mt = 0
         self.x_near: np.ndarray | None = None
         self.selections = 0
+        self.synced = True  # the candidates' history is current
 
     def build(self, pi: np.ndarray, pj: np.ndarray, pair_law: ContactLaw,
               pair_reff: np.ndarray, pair_meff: np.ndarray, pair_mu: np.ndarray | None,
@@ -127,6 +128,7 @@ class Fused3D:
             self.shift_axes = np.flatnonzero(np.abs(shift).max(axis=1, initial=0.0) > 0.0)
             self.shift_all = shift[self.shift_axes]  # (axes some pair crosses, M)
         self.x_near = None  # select the near list at the next evaluation
+        self.synced = True
         self.flat = np.empty(48 * mt)
         return self.shear_all[:, :m], self.roll_all[:, :m]
 
@@ -148,6 +150,8 @@ class Fused3D:
         """The near list: candidates with a gap below the margin; the others are apart
         until some particle has moved margin/2, and their history is 0 (zeroed here: one
         that touched at the last evaluation is apart now, and would be zeroed by it)."""
+        if self.x_near is not None:
+            self.sync()
         near = self._gap(x) < self.margin
         self.sel = sel = np.flatnonzero(near)
         self.shear_all[:, ~near] = 0.0
@@ -167,6 +171,21 @@ class Fused3D:
                                        + [js + c * n1 for c in range(6, 9)])
         self.idx_minus = np.concatenate([js + c * n1 for c in range(3)])
         self._workspace(k)
+        self.reload()
+
+    def sync(self) -> None:
+        """Write the near rows' history (the working copy) back into the candidates'."""
+        if not self.synced:
+            self.shear_all[:, self.sel] = self.shear
+            self.roll_all[:, self.sel] = self.roll
+            self.synced = True
+
+    def reload(self) -> None:
+        """Take the candidates' history as it is now (changed from outside)."""
+        if self.live and self.x_near is not None:
+            np.take(self.shear_all, self.sel, axis=1, out=self.shear, mode="clip")
+            np.take(self.roll_all, self.sel, axis=1, out=self.roll, mode="clip")
+            self.synced = True
 
     def _moved(self, x: np.ndarray) -> bool:
         """Some particle moved margin/2 since the near list was selected."""
@@ -189,7 +208,7 @@ class Fused3D:
         (self.dn, self.ncri, self.ncrj, self.s, self.nkt, self.gt, self.fn, self.vn, self.fm,
          self.fmax, self.t1) = ws[37:48]
         self.touch = np.empty(k, bool)
-        self.slipmask = np.empty(k, bool)
+        self.slipmask = np.empty(k, bool)  # where it sticks
         self.dist = np.empty(k - self.kp)
 
     # --- one evaluation --------------------------------------------------------------------
@@ -204,9 +223,6 @@ class Fused3D:
             self._select(state[:3])
         if self.k == 0:
             return self.i, self.j, np.zeros(0), 0.0
-        np.take(self.shear_all, self.sel, axis=1, out=self.shear, mode="clip")
-        if self.rolling:
-            np.take(self.roll_all, self.sel, axis=1, out=self.roll, mode="clip")
         self._kernel(state)
         plus = np.bincount(self.idx_plus, self.si.reshape(-1), 9 * (self.n + 1))
         minus = np.bincount(self.idx_minus, self.si[:3].reshape(-1), 3 * (self.n + 1))
@@ -215,9 +231,7 @@ class Fused3D:
         f -= minus[:, :n]
         t += plus[3:6, :n]
         t += plus[6:9, :n]
-        self.shear_all[:, self.sel] = self.shear
-        if self.rolling:
-            self.roll_all[:, self.sel] = self.roll
+        self.synced = False
         kp, dn = self.kp, self.dn
         return self.i[:kp], self.j[:kp], dn[:kp], float(dn[kp:].max(initial=0.0))
 
@@ -301,8 +315,8 @@ class Fused3D:
         fm *= nkt
         np.negative(fm, out=fm)
         mul(self.mu, fn, out=fmax)
-        slipmask = self.slipmask
-        np.greater(fm, fmax, out=slipmask)
+        stick = self.slipmask
+        np.less_equal(fm, fmax, out=stick)
         np.maximum(fm, fmax, out=ratio)
         np.maximum(ratio, TINY, out=ratio)
         np.divide(fmax, ratio, out=ratio)
@@ -310,7 +324,7 @@ class Fused3D:
         shear *= ratio
         ft = a5[:3]  # -(cri w_i + crj w_j) dead
         mul(nkt, shear, out=ft)  # Ft = -kt shear
-        np.copyto(gt, 0.0, where=slipmask)
+        gt *= stick
         mul(gt, vtr, out=tmp)
         ft -= tmp
         force, ti, tj = si[0:3], si[3:6], si[6:9]  # sep, vr dead; w_i dead after the arm

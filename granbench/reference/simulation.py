@@ -112,6 +112,7 @@ class Simulation:
                 b.com = shift
                 b.place(p)
             self.unwrap += before - p.x  # whole box lengths, for periodic-unwrapped positions
+        self.sync_history()
         old = nl.keys
         if self.all_pairs:
             nl.build_all(p.n, self.exclude)
@@ -162,6 +163,8 @@ class Simulation:
                 (g.shear, g.roll) for g in self.wall_groups], saved, strict=True):
             sh[...] = sh0
             ro[...] = ro0
+        if isinstance(self.fused, fused3d.Fused3D):
+            self.fused.reload()  # its working copy of the history is stale now
 
     def unwrapped_x(self, k: int) -> np.ndarray:
         """Component k of the positions with periodic wraps undone."""
@@ -172,7 +175,19 @@ class Simulation:
         g = self.gravity(t) if callable(self.gravity) else self.gravity
         return np.asarray(g, dtype=float)[: self.p.dim]
 
+    def sync_history(self) -> None:
+        """Bring self.shear, self.roll and the wall groups' history up to date (in 3D the
+        fused kernel works on its own copy of the near contacts' history between rebuilds;
+        run, compute_forces and rebuild call this)."""
+        if isinstance(self.fused, fused3d.Fused3D) and self.fused.live:
+            self.fused.sync()
+
     def compute_forces(self) -> None:
+        """Forces and torques at the current state (the history updated and synced)."""
+        self._forces()
+        self.sync_history()
+
+    def _forces(self) -> None:
         p = self.p
         f = p.ext_force + self.gravity_at(self.time)[:, None] * self.mass_g
         t = np.zeros_like(p.w)
@@ -250,6 +265,11 @@ class Simulation:
 
     # --- time loop --------------------------------------------------------------------------
     def step(self) -> None:
+        """One step (the history synced: see sync_history)."""
+        self._step()
+        self.sync_history()
+
+    def _step(self) -> None:
         p = self.p
         integrate.first_half(p, self.f, self.t, self.inv_m, self.inv_i, self.bodies, self.dt)
         if not self.all_pairs and self.nl.needs_rebuild(p.x):
@@ -258,7 +278,7 @@ class Simulation:
             self.rebuild()
         self.time += self.dt
         self.nstep += 1
-        self.compute_forces()
+        self._forces()
         integrate.second_half(p, self.f, self.t, self.inv_m, self.inv_i, self.bodies, self.dt)
 
     def check(self) -> str:
@@ -292,10 +312,16 @@ class Simulation:
         if dump_every and self.nstep == 0 and not self.frames:
             self.record()
         check_every = max(1, int(check_every))
+        try:
+            return self._run(steps, dump_every, check_every)
+        finally:
+            self.sync_history()
+
+    def _run(self, steps: int, dump_every: int, check_every: int) -> Outcome:
         with np.errstate(all="ignore"):
             for s in range(1, steps + 1):
                 try:
-                    self.step()
+                    self._step()
                 except FloatingPointError as exc:
                     return Outcome("unstable", f"{exc} at step {self.nstep}", s)
                 last = s == steps
