@@ -23,8 +23,8 @@ steps). Keys reference_3d, memory_3d, profile_3d, liggghts_3d, ratio_3d (wall / 
 ratio_3d_cpu (CPU / CPU: LIGGGHTS' loop CPU is its process minus a baseline process without
 the timed run). The compared bed runs a second time on the generic contact path (the fused
 3D kernel off, granbench.reference.fused3d): reference_3d_generic, fused_3d_speedup (CPU)
-and ratio_3d_generic, before/after in one run. The 2D ratio_reference_to_liggghts is the reference's CPU against
-LIGGGHTS' loop wall time, kept as it was.
+and ratio_3d_generic, before/after in one run. The 2D ratio_reference_to_liggghts is the
+reference's CPU against LIGGGHTS' loop wall time, kept as it was.
 
     python3 bench/reference_bench.py [--sizes 1000 2000 4000 8000] [--no-liggghts]
         [--sizes-3d 625 1250 2500 5000] [--no-3d]

@@ -105,6 +105,7 @@ class Fused3D:
             rows[name] = np.concatenate([p[k] for p in parts])
         if pair_mu is not None:
             rows["mu"][:m] = pair_mu
+        rows["nmu"] = -rows.pop("mu")
         self.rolling = any(law.rolling_friction > 0.0 for law in laws)
         if self.rolling:
             rr = [_rolling(law, reff, dt) for law, reff in zip(laws, reffs, strict=True)]
@@ -254,7 +255,8 @@ class Fused3D:
         dn, en = self.dn, e5[:3]
         _dot(sep, sep, dn, tmp)
         np.sqrt(dn, out=dn)  # the distance r, for now
-        np.divide(sep, dn, out=en)
+        np.divide(1.0, dn, out=t1)  # one division, three multiplications
+        mul(sep, t1, out=en)
         if self.k > m:  # walls: distance and normal from the plane
             _dot(self.wn, si[:3, m:], self.dist, tmp[:, m:])
             np.subtract(self.dist, self.woff, out=dn[m:])
@@ -307,20 +309,19 @@ class Fused3D:
         mul(hn, en, out=tmp)
         shear -= tmp  # its normal part removed
         # Coulomb: |Ft| = kt |shear| above mu Fn: shear scaled to mu Fn / kt (Ft with it),
-        # no dashpot. ratio = mu Fn / max(|Ft|, mu Fn) is exactly 1 where it sticks, and
-        # times `touch`: contacts apart lose their history
-        fm, fmax, ratio = self.fm, self.fmax, t1
-        _dot(shear, shear, fm, tmp)
-        np.sqrt(fm, out=fm)
-        fm *= nkt
-        np.negative(fm, out=fm)
-        mul(self.mu, fn, out=fmax)
+        # no dashpot. On negated magnitudes (-kt |shear| and -mu Fn: one call fewer),
+        # ratio = mu Fn / max(|Ft|, mu Fn) is exactly 1 where it sticks. Contacts apart have
+        # kt = Fn = 0, hence ratio 0: they lose their history
+        nfm, nfmax, ratio = self.fm, self.fmax, t1
+        _dot(shear, shear, nfm, tmp)
+        np.sqrt(nfm, out=nfm)
+        nfm *= nkt
+        mul(self.nmu, fn, out=nfmax)
         stick = self.slipmask
-        np.less_equal(fm, fmax, out=stick)
-        np.maximum(fm, fmax, out=ratio)
-        np.maximum(ratio, TINY, out=ratio)
-        np.divide(fmax, ratio, out=ratio)
-        ratio *= touch
+        np.greater_equal(nfm, nfmax, out=stick)
+        np.minimum(nfm, nfmax, out=ratio)
+        np.minimum(ratio, -TINY, out=ratio)
+        np.divide(nfmax, ratio, out=ratio)
         shear *= ratio
         ft = a5[:3]  # -(cri w_i + crj w_j) dead
         mul(nkt, shear, out=ft)  # Ft = -kt shear
