@@ -8,6 +8,7 @@ Modules, one job each:
   neighbours  cell-list neighbour search with a skin, periodic axes, history transfer
   walls       plane walls with their own material
   fused2d     2D pairs and walls in one batch (the same law; fewer numpy passes)
+  fused3d     3D pairs and walls in one batch, rolling included, with a near list
   rigid       rigid bodies made of several spheres
   integrate   velocity Verlet (the scheme of LIGGGHTS nve/sphere)
   simulation  the time loop, stability checks and frame recording

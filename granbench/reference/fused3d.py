@@ -208,7 +208,6 @@ class Fused3D:
         self.tmp, self.shear, self.roll = ws[28:31], ws[31:34], ws[34:37]
         (self.dn, self.ncri, self.ncrj, self.s, self.nkt, self.gt, self.fn, self.vn, self.fm,
          self.fmax, self.t1) = ws[37:48]
-        self.touch = np.empty(k, bool)
         self.slipmask = np.empty(k, bool)  # where it sticks
         self.dist = np.empty(k - self.kp)
 
@@ -262,9 +261,7 @@ class Fused3D:
             np.subtract(self.dist, self.woff, out=dn[m:])
             en[:, m:] = self.wn
         e5[3:5] = e5[0:2]
-        touch = self.touch
         np.subtract(self.rsum, dn, out=dn)
-        np.greater(dn, 0.0, out=touch)
         np.maximum(dn, 0.0, out=dn)
         ncri, ncrj = self.ncri, self.ncrj
         mul(dn, 0.5, out=t1)
@@ -281,8 +278,8 @@ class Fused3D:
         if self.hertz:
             np.sqrt(dn, out=s)
             np.sqrt(s, out=q)
-        else:
-            np.copyto(s, touch)
+        else:  # Hooke: constants times 1 where touching, 0 apart
+            np.greater(dn, 0.0, out=s)
             q = s
         nkt, gt, vn, fn = self.nkt, self.gt, self.vn, self.fn
         mul(self.atn, s, out=nkt)
@@ -355,10 +352,10 @@ class Fused3D:
         _dot(roll, roll, mag, tmp)
         np.sqrt(mag, out=mag)
         mul(self.murr, fn, out=cap)
+        # contacts apart have Fn = 0, hence cap 0: their history goes to 0 here
         over = np.flatnonzero(mag > cap)
         if over.size:
             roll[:, over] *= cap[over] / mag[over]
-        roll *= self.touch
         ti -= roll
         tj += roll
 
