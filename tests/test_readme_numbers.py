@@ -81,8 +81,10 @@ def _faults() -> list[str]:
 
 
 def _engines() -> list[str]:
-    d = _json("bench/results/lammps-speed.json")
-    return [f"at {d['ratio_to_liggghts']['lammps']:.2f}x LIGGGHTS' particle-steps per CPU-second "
+    d, r = _json("bench/results/lammps-speed.json"), _json("bench/results/reference.json")
+    return [f"fused 3D step at {r['ratio_3d']:.2f}x LIGGGHTS wall/wall, {r['ratio_3d_cpu']:.3f}x "
+            "CPU/CPU", f"{r['ratio_3d_generic']:.2f}x, {r['ratio_3d_cpu_generic']:.2f}x",
+            f"at {d['ratio_to_liggghts']['lammps']:.2f}x LIGGGHTS' particle-steps per CPU-second "
             f"on the same {d['n_grains']}-grain pour"]
 
 
