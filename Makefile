@@ -72,7 +72,7 @@ verify:
 # accuracy); `bench-all` adds what takes hours (stability, scene accuracy, scene wall times and
 # skips, the naive slider point).
 bench:
-	$(PYTHON) bench/reference_bench.py
+	$(PYTHON) -m granbench.bench.reference_bench
 	$(PYTHON) -m granbench bench overhead
 	$(PYTHON) -m granbench bench accuracy
 	$(PYTHON) -m granbench bench report
@@ -80,13 +80,13 @@ bench:
 bench-all: bench
 	$(PYTHON) -m granbench bench stability
 	$(PYTHON) -m granbench bench accuracy --scene all
-	$(PYTHON) bench/scene_bench.py
-	$(PYTHON) bench/naive_slider.py
-	$(PYTHON) bench/skips_bench.py
+	$(PYTHON) -m granbench.bench.scene_bench
+	$(PYTHON) -m granbench.bench.naive_slider
+	$(PYTHON) -m granbench.bench.skips_bench
 	$(PYTHON) -m granbench bench report
 
 lint:
-	$(PYTHON) -m ruff check granbench tests bench
+	$(PYTHON) -m ruff check granbench tests
 
 clean:
 	rm -rf build dist *.egg-info .pytest_cache results/verify.json

@@ -27,7 +27,7 @@ from granbench.bench.accuracy import WALL_TIE
 from granbench.bench.report import plot
 from granbench.errors import InputError
 
-SB = "python bench/scene_bench.py"
+SB = "python -m granbench.bench.scene_bench"
 COMMANDS = {
     "stability.json": "granbench bench stability",
     "accuracy.json": "granbench bench accuracy",
@@ -311,7 +311,7 @@ def scene_times_section(p: Page, headline: list[dict[str, Any]]) -> str:
                 body.append(f"<h4>{esc(key)} ({esc(entry.get('version'))})</h4>" + table(
                     pd.DataFrame(steps)[["step", "wall_s", "outcome"]].rename(
                         columns={"wall_s": "wall [s]"})))
-            if nvo := doc.get("naive_vs_optimised"):  # bench/naive_slider.py, one engine
+            if nvo := doc.get("naive_vs_optimised"):  # granbench/bench/naive_slider.py, one engine
                 only = list(doc["engines"]) if len(doc["engines"]) == 1 else [""]
                 headline += tabs.naive_headline(nvo, only[0], name)
             lb = json.dumps(doc.get("load_before"))
@@ -323,7 +323,7 @@ def scene_times_section(p: Page, headline: list[dict[str, Any]]) -> str:
                 loads.setdefault(lb, name)
     if rows:
         body.append(p.csv("scene_times.csv", pd.DataFrame(rows)))
-    name, command = "skips.json", "python bench/skips_bench.py"
+    name, command = "skips.json", "python -m granbench.bench.skips_bench"
     doc = p.doc(name, command)
     if doc is None:
         body.append(p.missing(name, command))

@@ -229,7 +229,7 @@ def same(a: Any, b: Any) -> bool:
     return a == b
 
 
-# --- scenes*.json (bench/scene_bench.py) ---------------------------------------------------
+# --- scenes*.json (scene_bench.py) ---------------------------------------------------------
 
 def size_label(doc: dict[str, Any]) -> str:
     base = doc.get("base") or {}
@@ -336,7 +336,7 @@ def skip_headline(doc: dict[str, Any], entry: dict[str, Any], file: str
 
 
 def naive_headline(nvo: dict[str, Any], engine: str, file: str) -> list[dict[str, Any]]:
-    """bench/naive_slider.py's factor (wall time; CPU time of the engine processes when
+    """granbench/bench/naive_slider.py's factor (wall time; CPU time of the engine processes when
     recorded) and the factor of each optimisation on the same runs."""
     same_outcome = {True: "equal", False: "NOT equal"}.get(nvo.get("same_outcome"), "")
     where = f"{file} (from {nvo['source']})" if nvo.get("source") else file
@@ -354,7 +354,7 @@ def naive_headline(nvo: dict[str, Any], engine: str, file: str) -> list[dict[str
     return out
 
 
-# --- skips.json (bench/skips_bench.py) -----------------------------------------------------
+# --- skips.json (skips_bench.py) -----------------------------------------------------------
 
 def skips_headline(doc: dict[str, Any], file: str) -> list[dict[str, Any]]:
     """Periodic sides vs walls (theta_a and time), thermo output once per check vs every 10

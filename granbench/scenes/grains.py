@@ -43,7 +43,7 @@ class GrainParams:
     # (t_c/20 for impacts at sqrt(g d) on the default beads); 0.3 is the trusted limit
     timestep_fraction: float = param(0.2, "dt / Rayleigh time step of the smallest grain",
                                      lo=1e-4, hi=0.3)
-    # 0.25: LIGGGHTS' cost is flat from 0.1 to 0.5 d and 1.33x at 1 d (bench/skips_bench.py);
+    # 0.25: LIGGGHTS' cost is flat from 0.1 to 0.5 d and 1.33x at 1 d (bench.skips_bench);
     # the pair lists are exact at any skin, only the cost changes
     skin_d: float = param(0.25, "neighbour-list skin: pairs closer than contact + skin are "
                           "listed, the list is rebuilt when a grain has moved skin/2 (LIGGGHTS "

@@ -14,7 +14,7 @@ all N atoms and the disks' mass (checked from its thermo output; the bench fails
 LIGGGHTS gives a 2D atom the inertia of a sphere (2/5 m r^2, the reference 1/2 m r^2 of a
 disk): the rotations differ slightly, the cost per step does not.
 
-3D (bench/bed3d.py, bench/bench3d.py), in the same invocation unless --no-3d: a settled bed
+3D (bed3d.py, bench3d.py), in the same invocation unless --no-3d: a settled bed
 of polydisperse glass-like spheres (d 2 mm, r_max/r_min 1.2, E 1e7, mu 0.5, no rolling
 friction, periodic x y, base wall), the reference at --sizes-3d (footprint growing with N,
 same depth), peak memory at the largest, a profile, and LIGGGHTS on the identical 2500-sphere
@@ -26,9 +26,9 @@ the timed run). The compared bed runs a second time on the generic contact path 
 and ratio_3d_generic, before/after in one run. The 2D ratio_reference_to_liggghts is the
 reference's CPU against LIGGGHTS' loop wall time, kept as it was.
 
-    python3 bench/reference_bench.py [--sizes 1000 2000 4000 8000] [--no-liggghts]
+    python3 -m granbench.bench.reference_bench [--sizes 1000 2000 4000 8000] [--no-liggghts]
         [--sizes-3d 625 1250 2500 5000] [--no-3d]
-    python3 bench/reference_bench.py --quick      # small N, a few seconds
+    python3 -m granbench.bench.reference_bench --quick      # small N, a few seconds
 Writes bench/results/reference.json (--quick: bench/results/reference_quick.json).
 """
 
@@ -48,20 +48,16 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core, before numpy loads
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from granbench import contact
+from granbench.bench import bench3d, liggghts_run, profiling
+from granbench.reference import particles
+from granbench.reference.contacts import ContactLaw, Material
+from granbench.reference.simulation import Simulation
+from granbench.reference.walls import PlaneWall
 
-import bench3d  # noqa: E402  (bench/ is the script's directory, hence on sys.path)
-import liggghts_run  # noqa: E402
-import profiling  # noqa: E402
-
-from granbench import contact  # noqa: E402
-from granbench.reference import particles  # noqa: E402
-from granbench.reference.contacts import ContactLaw, Material  # noqa: E402
-from granbench.reference.simulation import Simulation  # noqa: E402
-from granbench.reference.walls import PlaneWall  # noqa: E402
+ROOT = Path(__file__).resolve().parents[2]
 
 R, THICK, RHO, E, NU, REST, MU, G, DT = 1e-3, 2e-3, 2500.0, 1e7, 0.25, 0.5, 0.5, 9.81, 1e-5
 BETA = contact.damping_ratio("hertz", REST)  # no-tension damping giving exactly REST

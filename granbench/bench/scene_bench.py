@@ -1,8 +1,8 @@
 """Wall time per scene and engine at the default sizes, and what each skip gains at equal
 outcome: bed reuse vs re-pouring, early stop vs fixed duration, deep grains frozen vs mobile.
 
-    python bench/scene_bench.py [--engines liggghts,reference,yade] [--seeds 3] [--quick]
-    python bench/scene_bench.py --scenes drag,point-load [--engines ...] --out FILE
+    python -m granbench.bench.scene_bench [--engines liggghts,reference,yade] [--seeds 3] [--quick]
+    python -m granbench.bench.scene_bench --scenes drag,point-load [--engines ...] --out FILE
 
 The second form times one run of each named scene per engine at the default parameters (drag:
 bed, then the drag at the default P*; point-load: the 2D layer, then the load stage on it).
@@ -25,19 +25,17 @@ import dataclasses
 import json
 import math
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from granbench.engines import get_engine
+from granbench.scenes.run import prepare_bed, run_scene
+from granbench.scenes.slider import SliderParams
+from granbench.scenes.tilt import TiltParams, avalanche_angle
 
-from granbench.engines import get_engine  # noqa: E402
-from granbench.scenes.run import prepare_bed, run_scene  # noqa: E402
-from granbench.scenes.slider import SliderParams  # noqa: E402
-from granbench.scenes.tilt import TiltParams, avalanche_angle  # noqa: E402
+ROOT = Path(__file__).resolve().parents[2]
 
 QUICK = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6,
              sigma_star=9.0)

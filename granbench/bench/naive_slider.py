@@ -1,6 +1,6 @@
 """One slider study point, naive deck against granbench's, side by side at the default size.
 
-    python bench/naive_slider.py [--engine liggghts] [--seeds 0,1] [--out FILE]
+    python -m granbench.bench.naive_slider [--engine liggghts] [--seeds 0,1] [--out FILE]
 
 naive: pour a fresh bed for the run, follow the plate for the whole max_time, dump every grain
 at every sample (what a hand-written deck does, so that the outcome can be decided afterwards).
@@ -23,21 +23,18 @@ import dataclasses
 import json
 import os
 import re
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from granbench.bench.deck_edits import edited_copy, launch_ok, replace_line
+from granbench.bench.scene_accuracy import timed
+from granbench.engines import get_engine
+from granbench.parse.liggghts_dump import read_dump
+from granbench.scenes.run import prepare_bed, run_scene
+from granbench.scenes.slider import SliderParams, slider_context
 
-from deck_edits import edited_copy, launch_ok, replace_line  # noqa: E402
-
-from granbench.bench.scene_accuracy import timed  # noqa: E402
-from granbench.engines import get_engine  # noqa: E402
-from granbench.parse.liggghts_dump import read_dump  # noqa: E402
-from granbench.scenes.run import prepare_bed, run_scene  # noqa: E402
-from granbench.scenes.slider import SliderParams, slider_context  # noqa: E402
+ROOT = Path(__file__).resolve().parents[2]
 
 DUMP_COLUMNS = "id type x y z vx vy vz fx fy fz omegax omegay omegaz radius"
 

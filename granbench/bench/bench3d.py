@@ -1,13 +1,11 @@
-"""Driver of the 3D half of bench/reference_bench.py: N-scaling of the reference, its memory
-and profile, and LIGGGHTS on the identical bed (see bench/bed3d.py for the bed)."""
+"""Driver of the 3D half of reference_bench.py: N-scaling of the reference, its memory and
+profile, and LIGGGHTS on the identical bed (see bed3d.py for the bed)."""
 
 from __future__ import annotations
 
 import sys
 
-import bed3d
-import liggghts_run
-import profiling
+from granbench.bench import bed3d, liggghts_run, profiling
 
 
 def beds(sizes: list[int], n_cmp: int, presettle_s: float) -> dict[int, bed3d.Bed3D]:

@@ -1,6 +1,6 @@
 """Benchmarks that compare a rendered deck with a hand-edited copy of it (what a user's own deck
 would do differently): copy the run directory without its outputs, edit the deck text, launch
-the engine on it and time it. Shared by bench/naive_slider.py and bench/skips_bench.py."""
+the engine on it and time it. Shared by naive_slider.py and skips_bench.py."""
 
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
 """What the remaining skips gain, and whether they change the outcome, measured side by side.
 
-    python bench/skips_bench.py [--seeds 3] [--parts lateral,rolling,thermo,mpi] [--out FILE]
+    python -m granbench.bench.skips_bench [--seeds 3] [--parts lateral,rolling,thermo,mpi]
+        [--out FILE]
 
 lateral: periodic sides (the default) vs walls on the same small bed size: theta_a over packings
     and wall time per tilt (bed preparation included: walls change the packing too).
@@ -23,22 +24,19 @@ import json
 import math
 import os
 import re
-import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from granbench.bench.deck_edits import edited_copy, launch, launch_ok, replace_line
+from granbench.engines import get_engine
+from granbench.pipeline import run_case
+from granbench.scenes import bed as bed_scene
+from granbench.scenes.run import prepare_bed, run_scene
+from granbench.scenes.tilt import TiltParams
 
-from deck_edits import edited_copy, launch, launch_ok, replace_line  # noqa: E402
-
-from granbench.engines import get_engine  # noqa: E402
-from granbench.pipeline import run_case  # noqa: E402
-from granbench.scenes import bed as bed_scene  # noqa: E402
-from granbench.scenes.run import prepare_bed, run_scene  # noqa: E402
-from granbench.scenes.tilt import TiltParams  # noqa: E402
+ROOT = Path(__file__).resolve().parents[2]
 
 SMALL = dict(length_d=12.0, width_d=8.0, depth_d=4.0, diameter_m=6e-3, young_pa=5e6)
 _LOOP = re.compile(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps")

@@ -1,6 +1,6 @@
 """Run one LIGGGHTS deck on one core, repeatedly, and check that it simulated the intended bed.
 
-Shared by the 2D and 3D benches (bench/reference_bench.py, bench/bed3d.py). A deck must end
+Shared by the 2D and 3D benches (reference_bench.py, bed3d.py). A deck must end
 with `run {settle}` then `run {steps}` and print thermo `step atoms ke v_mtot`: the atom
 count and the total mass of every thermo row and every loop line are checked, so a bed that
 lost atoms or got the wrong density fails loudly instead of reporting a flattering speed.
