@@ -19,6 +19,7 @@ from granbench import __version__, catalog
 from granbench.engines import ENGINES, get_engine
 from granbench.errors import GranbenchError, InputError, Interrupted
 from granbench.params import parse_set_options
+from granbench.study import slurm
 from granbench.verify import checks, suite
 
 
@@ -79,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "with --scheduler: as many as the cluster takes)")
     st.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed "
                     "cluster: tcp://HOST:PORT or a scheduler JSON file (docs/dask.md)")
+    slurm.add_arguments(st)
     st.add_argument("--out", help="study directory (default: the study's `out`)")
     st.add_argument("--retry-failed", action="store_true", help="run failed runs again")
     st.add_argument("--dry-run", action="store_true", help="validate and list, run nothing")
@@ -243,6 +245,7 @@ def cmd_run(args) -> int:
     study = spec.load(args.study, engine=args.engine, out=args.out, nprocs=args.nprocs)
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", f"expected an integer >= 1, got {args.workers}")
+    slurm_opts = slurm.from_args(args)
     n = len(study.points())
     engines = study.run_engines
     if args.dry_run and study.design is not None:
@@ -261,7 +264,7 @@ def cmd_run(args) -> int:
             print("  " + ", ".join(f"{k}={v}" for k, v in point.items()))
         return 0
     counts = execute.run_study(study, args.workers, args.retry_failed, args.timeout,
-                               scheduler=args.scheduler)
+                               scheduler=args.scheduler, slurm=slurm_opts)
     print(f"{counts.get('ok', 0)} ok, {counts.get('failed', 0)} failed -> {study.out}")
     return 0
 

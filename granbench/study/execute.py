@@ -191,9 +191,9 @@ def _writable_dir(path: Path, field: str, hint: str = "") -> None:
                          + hint) from None
 
 
-def preflight(study: Study, scheduler: str | None) -> None:
+def preflight(study: Study, on_cluster: bool) -> None:
     _writable_dir(Path(study.out), "out")
-    if scheduler is None:  # on a cluster these live on the workers
+    if not on_cluster:  # on a cluster these live on the workers
         from granbench.scenes.run import cache_dir
 
         _writable_dir(cache_dir() / "beds", "GRANBENCH_CACHE",
@@ -214,10 +214,11 @@ def done_runs(store: Store, engines: tuple[str, ...]) -> int:
 
 def run_study(study: Study, workers: int | None = None, retry_failed: bool = False,
               timeout_s: float = 3600.0, quiet: bool = False,
-              log: Callable[[str], None] = print, scheduler: str | None = None
-              ) -> dict[str, int]:
+              log: Callable[[str], None] = print, scheduler: str | None = None,
+              slurm: Any = None) -> dict[str, int]:
     """Every run of the study's selected engines; `scheduler` is a Dask scheduler address
-    (or scheduler file) instead of the local pool. Returns ok / failed counts. Local workers
+    (or scheduler file) instead of the local pool, `slurm` the SlurmOptions of batch jobs this
+    process submits (granbench.study.slurm). Returns ok / failed counts. Local workers
     default to the cores divided by the study's processes per run.
 
     SIGINT / SIGTERM stop the queue at once and kill the running engines; finished runs are
@@ -225,12 +226,13 @@ def run_study(study: Study, workers: int | None = None, retry_failed: bool = Fal
     study the same way and raises Fault naming the path."""
     if not math.isfinite(timeout_s) or timeout_s <= 0:
         raise InputError("--timeout", f"{timeout_s!r}; allowed: a finite number of seconds > 0")
-    preflight(study, scheduler)
+    preflight(study, scheduler is not None or slurm is not None)
     store = Store(Path(study.out))
     try:
         with procs.stop_on_signals() as received:
             try:
-                _study(study, store, workers, retry_failed, timeout_s, quiet, log, scheduler)
+                _study(study, store, workers, retry_failed, timeout_s, quiet, log, scheduler,
+                       slurm)
             except OSError as exc:
                 procs.request_stop()
                 raise Fault.of(exc, "the study stopped; finished runs are kept") from None
@@ -244,12 +246,13 @@ def run_study(study: Study, workers: int | None = None, retry_failed: bool = Fal
 
 
 def _study(study: Study, store: Store, workers: int | None, retry_failed: bool,
-           timeout_s: float, quiet: bool, log: Callable[[str], None], scheduler: str | None
-           ) -> None:
+           timeout_s: float, quiet: bool, log: Callable[[str], None], scheduler: str | None,
+           slurm: Any = None) -> None:
     engines = study.run_engines
-    if workers is None and scheduler is None:
+    local = scheduler is None and slurm is None
+    if workers is None and local:
         workers = max(1, (os.cpu_count() or 1) // study.nprocs)
-    with make_pool(scheduler, workers) as pool, store.lock(), store.repairing():
+    with make_pool(scheduler, workers, slurm) as pool, store.lock(), store.repairing():
         versions = pool.versions(engines, log)
         store.reconcile_index()  # after a kill -9 the index may lack the last line
         store.write_text("study.json", json.dumps(study.as_json(), indent=1))
@@ -259,7 +262,7 @@ def _study(study: Study, store: Store, workers: int | None, retry_failed: bool,
             + (f"{study.repeats} packings" if study.design is None else
                f"{study.design.first_repeats} .. {study.repeats} packings (adaptive)")
             + f" -> {store.root}"
-            + ("" if scheduler is None else f" [{pool.describe()}]"))
+            + ("" if local else f" [{pool.describe()}]"))
         if study.design is not None:  # rounds decided from the records: study/adaptive.py
             from granbench.study.adaptive import run_adaptive
 

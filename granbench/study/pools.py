@@ -1,4 +1,5 @@
-"""Where a study's runs execute: a local thread pool (default) or a Dask distributed cluster.
+"""Where a study's runs execute: a local thread pool (default) or a Dask distributed cluster
+(one started elsewhere, or Slurm batch jobs this process submits: granbench.study.slurm).
 
 A pool runs a picklable function on tasks and hands each result back to the submitting
 thread, which alone writes the store: workers need no shared filesystem for the study
@@ -120,12 +121,13 @@ class DaskPool(Pool):
     """A Dask distributed cluster started elsewhere (`dask scheduler` + `dask worker`, or
     dask-jobqueue). Every worker needs granbench and the engines; their versions must agree."""
 
-    def __init__(self, address: str, limit: int | None, connect_s: float = 20.0):
+    def __init__(self, address: str, limit: int | None, connect_s: float = 20.0,
+                 field: str = "--scheduler"):
         super().__init__(limit)
         try:
             import distributed
         except ImportError:
-            raise InputError("--scheduler", "needs dask.distributed, which is not installed; "
+            raise InputError(field, "needs dask.distributed, which is not installed; "
                              f"install it with: {DASK_INSTALL}") from None
         self._distributed = distributed
         self.address = scheduler_address(address)
@@ -133,7 +135,7 @@ class DaskPool(Pool):
             self.client = distributed.Client(self.address, timeout=f"{connect_s}s",
                                              set_as_default=False)
         except (OSError, ValueError, TypeError) as exc:
-            raise InputError("--scheduler", f"cannot reach the Dask scheduler {address!r} "
+            raise InputError(field, f"cannot reach the Dask scheduler {address!r} "
                              f"({type(exc).__name__}: {str(exc).splitlines()[0][:120]})"
                              ) from None
 
@@ -235,9 +237,14 @@ def scheduler_address(text: str, probe_s: float = 5.0) -> str:
     return text
 
 
-def make_pool(scheduler: str | None, workers: int | None) -> Pool:
+def make_pool(scheduler: str | None, workers: int | None, slurm: Any = None) -> Pool:
+    """`slurm`: a granbench.study.slurm.SlurmOptions, to start a cluster of batch jobs."""
     if workers is not None and workers < 1:
         raise InputError("--workers", f"expected an integer >= 1, got {workers}")
+    if slurm is not None:
+        from granbench.study.slurm import SlurmPool
+
+        return SlurmPool(slurm, workers)
     if scheduler:
         return DaskPool(scheduler, workers)
     return LocalPool(workers or max(1, os.cpu_count() or 1))
