@@ -4,11 +4,14 @@ Everything it writes (munge key and socket, slurm.conf, state, spool, logs) is i
 directory; `SLURM_CONF` in `Slurm.env` points the client commands (sbatch, sinfo...) at it, so
 a system Slurm, if any, is neither used nor disturbed. It needs root: slurmd starts jobs as
 their owners. Teardown cancels the jobs, stops the daemons it started and kills whatever job
-step a daemon left behind, on every way out of `running_slurm()`.
+step a daemon left behind, on every way out of `running_slurm()`. Should the test process be
+killed outright, the daemons get SIGTERM from the kernel (parent-death signal) and a Dask
+worker in a job ends by itself once its scheduler has been gone for its death timeout.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import shutil
 import signal
@@ -121,11 +124,17 @@ PartitionName=debug Nodes=localhost Default=YES MaxTime=02:00:00 State=UP
 """
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the test process dies, even by SIGKILL."""
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+
+
 def _start(slurm: Slurm, name: str, args: list[str]) -> None:
     """A daemon in the foreground, in a session of its own (its group is it and its
     helpers)."""
-    p = subprocess.Popen(args, env=slurm.env, stdout=subprocess.DEVNULL,
-                         stderr=open(slurm.root / f"{name}.out", "w"), start_new_session=True)
+    with open(slurm.root / f"{name}.out", "w") as err:
+        p = subprocess.Popen(args, env=slurm.env, stdout=subprocess.DEVNULL, stderr=err,
+                             start_new_session=True, preexec_fn=_die_with_parent)
     slurm.daemons.append(p)
 
 

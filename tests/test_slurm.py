@@ -5,6 +5,7 @@ submitted."""
 
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -130,6 +131,37 @@ def test_slurm_jobs_give_the_local_pool_records(tmp_path, slurm):
                      (slurm.root / "slurmctld.log").read_text())
     assert "Registered to:" in job_logs[0].read_text()
     # granbench cancelled its job on the way out: the queue empties without the test's help
+    t0 = time.time()
+    while slurm.jobs() and time.time() - t0 < 30:
+        time.sleep(0.5)
+    assert slurm.jobs() == []
+
+
+def test_a_study_stopped_while_its_job_is_queued_cancels_the_job(tmp_path, slurm):
+    """Partition down: the job stays queued and granbench waits for a worker; SIGTERM ends
+    the study (exit 143, nothing run) and takes the queued job with it."""
+    study = _study(tmp_path)
+    env = _env(slurm.env, GRANBENCH_CACHE=str(tmp_path / "cache"))
+    assert slurm.cmd("scontrol", "update", "PartitionName=debug", "State=DOWN").returncode == 0
+    try:
+        p = subprocess.Popen([sys.executable, "-m", "granbench", "run", str(study), "--out",
+                              str(tmp_path / "out"), *JOBS], env=env, cwd=tmp_path,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        t0 = time.time()
+        while not slurm.jobs() and time.time() - t0 < 120 and p.poll() is None:
+            time.sleep(0.5)
+        queued = slurm.cmd("squeue", "-h", "-o", "%j %T %r").stdout.split()
+        assert queued == ["granbench", "PENDING", "PartitionDown"], (queued, p.poll())
+        time.sleep(2)  # granbench is in its wait for the first worker
+        p.send_signal(signal.SIGTERM)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+        slurm.cmd("scontrol", "update", "PartitionName=debug", "State=UP")
+    assert p.returncode == 143, err
+    assert err.strip().splitlines()[-1] == "interrupted: 0 done, 2 pending; run again to resume"
+    assert out.splitlines() == [f"waiting for a Dask worker to join {out.split()[-2]} ..."]
     t0 = time.time()
     while slurm.jobs() and time.time() - t0 < 30:
         time.sleep(0.5)

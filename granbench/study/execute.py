@@ -236,6 +236,9 @@ def run_study(study: Study, workers: int | None = None, retry_failed: bool = Fal
             except OSError as exc:
                 procs.request_stop()
                 raise Fault.of(exc, "the study stopped; finished runs are kept") from None
+            except procs.Stopped:  # stopped before the first run (waiting for workers)
+                if not received:
+                    raise
             if received:
                 total = expected_runs(study)
                 done = done_runs(store, study.run_engines)

@@ -145,9 +145,12 @@ class DaskPool(Pool):
 
     def versions(self, names, log=print) -> dict[str, str]:
         names = list(names)
-        if not self.client.nthreads():
+        if not self.client.nthreads():  # e.g. batch jobs still queued: as long as it takes
             log(f"waiting for a Dask worker to join {self.address} ...")
-            self.client.wait_for_workers(1)  # e.g. batch jobs still queued
+            while not self.client.nthreads():
+                if procs.stopping():  # a signal: the study ends, and a cluster of ours too
+                    raise procs.Stopped()
+                time.sleep(0.5)
         try:
             per_worker = self.client.run(engine_versions, names)
         except ImportError as exc:  # workers cannot unpickle granbench's function
