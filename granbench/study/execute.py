@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from granbench import catalog, procs
 from granbench.engines import get_engine
@@ -30,6 +30,9 @@ from granbench.scenes.run import run_scene
 from granbench.study.pools import Pool, engine_versions, make_pool
 from granbench.study.spec import TILTS, Study
 from granbench.study.store import Store, run_id
+
+if TYPE_CHECKING:
+    from granbench.study.slurm import SlurmOptions
 
 
 @dataclass
@@ -215,7 +218,7 @@ def done_runs(store: Store, engines: tuple[str, ...]) -> int:
 def run_study(study: Study, workers: int | None = None, retry_failed: bool = False,
               timeout_s: float = 3600.0, quiet: bool = False,
               log: Callable[[str], None] = print, scheduler: str | None = None,
-              slurm: Any = None) -> dict[str, int]:
+              slurm: SlurmOptions | None = None) -> dict[str, int]:
     """Every run of the study's selected engines; `scheduler` is a Dask scheduler address
     (or scheduler file) instead of the local pool, `slurm` the SlurmOptions of batch jobs this
     process submits (granbench.study.slurm). Returns ok / failed counts. Local workers
@@ -250,7 +253,7 @@ def run_study(study: Study, workers: int | None = None, retry_failed: bool = Fal
 
 def _study(study: Study, store: Store, workers: int | None, retry_failed: bool,
            timeout_s: float, quiet: bool, log: Callable[[str], None], scheduler: str | None,
-           slurm: Any = None) -> None:
+           slurm: SlurmOptions | None = None) -> None:
     engines = study.run_engines
     local = scheduler is None and slurm is None
     if workers is None and local:

@@ -17,11 +17,14 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from granbench import procs
 from granbench.engines import get_engine
 from granbench.errors import GranbenchError, InputError
+
+if TYPE_CHECKING:
+    from granbench.study.slurm import SlurmOptions
 
 DASK_INSTALL = 'pip install "granbench[dask]"'
 
@@ -240,8 +243,9 @@ def scheduler_address(text: str, probe_s: float = 5.0) -> str:
     return text
 
 
-def make_pool(scheduler: str | None, workers: int | None, slurm: Any = None) -> Pool:
-    """`slurm`: a granbench.study.slurm.SlurmOptions, to start a cluster of batch jobs."""
+def make_pool(scheduler: str | None, workers: int | None,
+              slurm: SlurmOptions | None = None) -> Pool:
+    """`slurm`: start a cluster of Slurm batch jobs (granbench.study.slurm)."""
     if workers is not None and workers < 1:
         raise InputError("--workers", f"expected an integer >= 1, got {workers}")
     if slurm is not None:
