@@ -93,6 +93,22 @@ class Slurm:
         return found
 
 
+def listening(pids: list[int]) -> set[str]:
+    """The addresses these processes and their descendants listen on (TCP)."""
+    import psutil
+
+    procs = []
+    for pid in pids:
+        try:
+            top = psutil.Process(pid)
+            procs += [top, *top.children(recursive=True)]
+        except psutil.Error:
+            continue
+    mine = {p.pid for p in procs}
+    return {c.laddr.ip for c in psutil.net_connections("tcp")
+            if c.status == psutil.CONN_LISTEN and c.pid in mine}
+
+
 CONF = """ClusterName=granbench-test
 SlurmctldHost=localhost
 SlurmctldPort={ctld_port}
@@ -183,7 +199,7 @@ def _down(slurm: Slurm) -> None:
         if jobs:
             slurm.cmd("scancel", *jobs)
         t0 = time.time()
-        while (slurm.jobs() or _steps(slurm)) and time.time() - t0 < 20:
+        while (slurm.jobs() or steps(slurm)) and time.time() - t0 < 20:
             time.sleep(0.3)
     except (OSError, subprocess.TimeoutExpired):
         pass
@@ -206,9 +222,12 @@ def _down(slurm: Slurm) -> None:
                 os.killpg(group, signal.SIGKILL)
         except OSError:
             pass
+    t0 = time.time()  # SIGKILL is delivered, not yet done: wait for the processes to go
+    while slurm.leftovers() and time.time() - t0 < 10:
+        time.sleep(0.1)
 
 
-def _steps(slurm: Slurm) -> list[int]:
+def steps(slurm: Slurm) -> list[int]:
     """slurmstepd processes of this Slurm."""
     out = []
     for pid in slurm.leftovers():

@@ -95,8 +95,22 @@ def test_slurm_jobs_give_the_local_pool_records(tmp_path, slurm):
     # run directory of their own
     env = _env(slurm.env, GRANBENCH_CACHE=str(cache), GRANBENCH_WORKDIR=str(tmp_path / "runs"))
     t0 = time.perf_counter()
-    p = granbench(["run", str(study), "--out", str(tmp_path / "slurm"), *JOBS], env, tmp_path)
+    run = subprocess.Popen([sys.executable, "-m", "granbench", "run", str(study), "--out",
+                            str(tmp_path / "slurm"), *JOBS], env=env, cwd=tmp_path,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    heard: set[str] = set()  # what the scheduler and the job's processes listen on
+    try:
+        while run.poll() is None and time.perf_counter() - t0 < 600:
+            heard |= slurm_cluster.listening([run.pid, *slurm_cluster.steps(slurm)])
+            time.sleep(0.5)
+        out, err = run.communicate(timeout=60)
+    finally:
+        if run.poll() is None:
+            run.kill()
+    p = subprocess.CompletedProcess(run.args, run.returncode, out, err)
     t_slurm = time.perf_counter() - t0
+    # scheduler, its dashboard, workers, nannies and the workers' HTTP servers: loopback only
+    assert heard == {"127.0.0.1"}, heard
     print(f"local pool {t_local:.1f} s, Slurm (1 job x 2 workers) {t_slurm:.1f} s")
     logs = "\n".join(slurm.log(n) for n in ("slurmctld.log", "slurmd.log"))
     assert p.returncode == 0, p.stderr + logs

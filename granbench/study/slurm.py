@@ -217,11 +217,13 @@ class SlurmPool(DaskPool):
                              "that submits Slurm jobs (a login node)")
         self.opts = opts
         self.partition = check_partition(opts)
-        # the scheduler's dashboard on loopback only (ssh -L to see it), none on workers
+        # the scheduler's dashboard on loopback only (ssh -L to see it), none on workers;
+        # a worker keeps an HTTP server (health, metrics) without a dashboard: loopback too
         self.cluster = SLURMCluster(
             queue=self.partition, cores=opts.cores, processes=opts.cores,
             memory=opts.memory, walltime=opts.walltime, interface=opts.interface,
-            job_name="granbench", worker_extra_args=["--no-dashboard"],
+            job_name="granbench",
+            worker_extra_args=["--no-dashboard", "--dashboard-address", "127.0.0.1:0"],
             scheduler_options={"dashboard_address": "127.0.0.1:0"})
         try:
             self._test_only()
