@@ -100,6 +100,10 @@ def test_every_file_is_written_and_returned(report) -> None:
     page = (out / "index.html").read_text()
     for name in ("stability.png", "accuracy.png", SCENE_FIGURE, *CSVS):
         assert f'"{name}"' in page  # linked relatively: the directory is the report
+    # a committed page names no checkout: the results directory (here outside the working
+    # directory) is shown by its name, not its absolute path
+    results = report[0]
+    assert str(results.resolve()) not in page and f"From {results.name} on" in page
 
 
 def test_overhead_csv_has_one_row_per_engine_with_the_files_numbers(report) -> None:

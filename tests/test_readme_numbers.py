@@ -88,9 +88,16 @@ def _engines() -> list[str]:
             f"on the same {d['n_grains']}-grain pour"]
 
 
-@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _fig3a, _faults, _engines],
+def _slurm() -> list[str]:
+    m = _json("bench/results/slurm.json")["median"]
+    return [f"up {m['up_s']:.1f} s, the 2-run study {m['slurm_run_s']:.0f} s, down "
+            f"{m['down_s']:.1f} s"]
+
+
+@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _fig3a, _faults, _engines,
+                                    _slurm],
                          ids=["calibration", "sampling", "drag", "paper-fig3a", "faults",
-                              "engines"])
+                              "engines", "slurm"])
 def test_the_readme_quotes_the_results_files(source):
     missing = [s for s in source() if " ".join(s.split()) not in README]
     assert not missing, f"README.md does not quote (stale?): {missing}"

@@ -1,9 +1,8 @@
 """Studies on Slurm batch jobs (`granbench run --cluster slurm`): a real single-node Slurm on
-loopback (tests/slurm_cluster.py) runs a tiny reference-engine study through dask-jobqueue and
-gives the local pool's records; every option is refused in one line before a job is
-submitted."""
+loopback (granbench/bench/slurm_cluster.py) runs a tiny reference-engine study through
+dask-jobqueue and gives the local pool's records; every option is refused in one line before
+a job is submitted."""
 
-import os
 import re
 import signal
 import subprocess
@@ -12,52 +11,16 @@ import time
 from pathlib import Path
 
 import pytest
-import slurm_cluster
 
+from granbench.bench import slurm_cluster
+from granbench.bench.slurm_cycle import JOBS, STUDY, _env, granbench
 from granbench.cli import main
 from granbench.study import slurm as gslurm
 from granbench.study.store import Store
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# two runs on one small bed: seconds of CPU for the reference DEM
-STUDY = """
-[study]
-name = "tiny"
-scene = "slider"
-engine = "reference"
-repeats = 1
-theta_a = 28.0
-[fixed]
-length_d = 8.0
-width_d = 6.0
-depth_d = 2.0
-diameter_m = 6.0e-3
-young_pa = 5.0e6
-sigma_star = 9.0
-shallow_ok = true
-l_star = 3.0
-max_time_s = 0.15
-relax_s = 0.02
-[grid]
-delta_theta_deg = [3.0]
-p_star = [0.2, 5.0]
-"""
 VOLATILE = {"wall_s", "host", "log_tail"}  # timing (also in the log) and the host
-JOBS = ["--cluster", "slurm", "--partition", "debug", "--cores", "2", "--memory", "2GB",
-        "--walltime", "00:10:00", "--jobs", "1", "--interface", "lo"]
-
-
-def _env(base: dict[str, str] | None = None, **extra: str) -> dict[str, str]:
-    base = dict(os.environ if base is None else base)
-    path = os.pathsep.join([str(ROOT), base.get("PYTHONPATH", "")])
-    return {**base, "PYTHONPATH": path, **extra}
-
-
-def granbench(args: list[str], env: dict[str, str], cwd: Path, timeout: float = 600
-              ) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "granbench", *args], capture_output=True,
-                          text=True, timeout=timeout, env=env, cwd=cwd)
 
 
 @pytest.fixture(scope="module")

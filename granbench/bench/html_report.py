@@ -362,6 +362,15 @@ def label(column: str) -> str:
     return c.replace("_pct", " %").replace("pct_", "% ").replace("_", " ")
 
 
+def _shown(path: Path) -> str:
+    """The results directory as a committed page may print it: relative to the working
+    directory (the repository, for `make bench`), never the checkout's absolute path."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return path.name
+
+
 def build(results_dir: Path, out_dir: Path) -> list[Path]:
     """Write out_dir/index.html with its CSVs and PNGs; return the files written."""
     results, out = Path(results_dir), Path(out_dir)
@@ -388,7 +397,7 @@ def build(results_dir: Path, out_dir: Path) -> list[Path]:
     toc = " &middot; ".join(f'<a href="#{a}">{esc(t)}</a>' for a, t, _ in sections)
     page = (f'<!doctype html><html><head><meta charset="utf-8"><title>granbench benchmarks'
             f"</title><style>{STYLE}</style></head><body><h1>granbench benchmarks</h1>"
-            f"<p>From {esc(results)} on "
+            f"<p>From {esc(_shown(results))} on "
             f"{datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}. {toc}</p>{table(files)}"
             f'<h2 id="headline">1. Headline ratios</h2><p>Each row names its file; sections '
             f"below give the details and the commands.</p>{top}"

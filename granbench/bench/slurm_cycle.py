@@ -1,10 +1,10 @@
 """What a study on Slurm costs on one machine: a single-node Slurm brought up
-(tests/slurm_cluster.py), the tiny reference-DEM slider study of tests/test_slurm.py run with
+(slurm_cluster.py), a tiny reference-DEM slider study (also tests/test_slurm.py's) run with
 `--cluster slurm` (one job of 2 cores) after the same study with the local pool, then Slurm
 torn down. Wall times of each phase, `--rounds` times. Needs root and Debian's slurmctld,
 slurmd and munge.
 
-    python bench/slurm_cycle.py [--rounds 2] [--out bench/results/slurm.json]
+    python -m granbench.bench.slurm_cycle [--rounds 2] [--out bench/results/slurm.json]
 """
 
 from __future__ import annotations
@@ -14,16 +14,55 @@ import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+from granbench.bench import slurm_cluster
 
-import slurm_cluster  # noqa: E402
-from test_slurm import JOBS, STUDY, _env, granbench  # noqa: E402
+ROOT = Path(__file__).resolve().parents[2]
+
+# two runs on one small bed: seconds of CPU for the reference DEM
+STUDY = """
+[study]
+name = "tiny"
+scene = "slider"
+engine = "reference"
+repeats = 1
+theta_a = 28.0
+[fixed]
+length_d = 8.0
+width_d = 6.0
+depth_d = 2.0
+diameter_m = 6.0e-3
+young_pa = 5.0e6
+sigma_star = 9.0
+shallow_ok = true
+l_star = 3.0
+max_time_s = 0.15
+relax_s = 0.02
+[grid]
+delta_theta_deg = [3.0]
+p_star = [0.2, 5.0]
+"""
+JOBS = ["--cluster", "slurm", "--partition", "debug", "--cores", "2", "--memory", "2GB",
+        "--walltime", "00:10:00", "--jobs", "1", "--interface", "lo"]
+
+
+def _env(base: dict[str, str] | None = None, **extra: str) -> dict[str, str]:
+    base = dict(os.environ if base is None else base)
+    path = os.pathsep.join([str(ROOT), base.get("PYTHONPATH", "")])
+    return {**base, "PYTHONPATH": path, **extra}
+
+
+def granbench(args: list[str], env: dict[str, str], cwd: Path, timeout: float = 600
+              ) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "granbench", *args], capture_output=True,
+                          text=True, timeout=timeout, env=env, cwd=cwd)
+
+
 
 
 def one_round(tmp: Path) -> dict[str, float]:
