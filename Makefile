@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade lammps
 
-.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report drag-report compare clean
+.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report drag-report point-load-report compare clean
 
 setup: engines install
 
@@ -40,7 +40,7 @@ paper:
 	$(MAKE) fig3a-report
 
 # The committed studies' figures, tables and findings, rebuilt from data/ without an engine.
-paper-report: fig3a-report drag-report
+paper-report: fig3a-report drag-report point-load-report
 
 fig3a-report:
 	$(PYTHON) -m granbench report data/paper-fig3a
@@ -55,6 +55,13 @@ drag-report:
 	cp data/drag/report/mu.png data/drag/report/mu.csv docs/drag/
 	$(PYTHON) -m granbench findings data/drag --slower data/drag-slow \
 	  --json docs/drag/findings.json > docs/drag/findings.txt
+
+point-load-report:
+	$(PYTHON) -m granbench report data/point-load
+	mkdir -p docs/point-load
+	cp data/point-load/report/threshold.png data/point-load/report/threshold.csv docs/point-load/
+	$(PYTHON) -m granbench findings data/point-load \
+	  --json docs/point-load/findings.json > docs/point-load/findings.txt
 
 compare:
 	$(PYTHON) -m granbench run studies/compare.toml

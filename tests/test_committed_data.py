@@ -72,3 +72,19 @@ def test_committed_drag_study_rebuilds_its_findings_and_mu_table():
     pd.testing.assert_frame_equal(curve.reset_index(drop=True),
                                   committed[curve.columns].reset_index(drop=True),
                                   check_dtype=False)
+
+
+def test_committed_point_load_study_rebuilds_its_findings_and_threshold_table():
+    """data/point-load -> docs/point-load/findings.json and threshold.csv exactly (`make
+    point-load-report`)."""
+    from granbench.study import threshold
+
+    data, docs = ROOT / "data" / "point-load", ROOT / "docs" / "point-load"
+    assert (data / "records.jsonl.gz").exists(), "the study's records are committed packed"
+    f = json.loads(json.dumps(threshold.from_study(data), default=float))
+    _close(f, json.loads((docs / "findings.json").read_text()))
+    curve = threshold.threshold_curve(Store(data).table("point-load"))
+    committed = pd.read_csv(docs / "threshold.csv")
+    pd.testing.assert_frame_equal(curve.reset_index(drop=True),
+                                  committed[curve.columns].reset_index(drop=True),
+                                  check_dtype=False)

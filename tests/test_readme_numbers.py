@@ -70,6 +70,24 @@ def _fig3a() -> list[str]:
             f"{c['bed_failed']} runs with those of Delta-theta 1"]
 
 
+def _point_load() -> list[str]:
+    f = _json("docs/point-load/findings.json")
+    la, t, c = f["layers"], f["trend"], f["counts"]
+    by = {r["delta_theta_deg"]: r for r in f["curve"]}
+    near = [by[k] for k in (1.0, 2.0)]
+    out = [f"theta_a = {la['theta_a_deg']:.2f} [{la['lo']:.2f}, {la['hi']:.2f}] deg over the "
+           f"{la['packings']} layers (sd {la['theta_a_sd']:.2f}",
+           f"{c['runs']} of 100 load runs, {c['engine_hours']:.1f} engine-hours",
+           f"Spearman rho {t['rho']:.2f} (p {t['p']:.1g}, {t['n']} runs)",
+           f"({sum(r['bed_failed'] for r in near)} of {sum(r['ok'] for r in near)})",
+           f"at {la['theta_creep_deg']:.1f} deg of tilt"]
+    for k in (4.0, 6.0, 8.0):
+        r = by[k]
+        out.append(f"{r['p_star_mean']:.1f} [{r['p_star_lo']:.1f}, {r['p_star_hi']:.1f}] at "
+                   f"{'Delta-theta ' if k == 4.0 else ''}{k:g}")
+    return out
+
+
 def _faults() -> list[str]:
     f = _json("bench/results/faults.json")["summary"]
     return [f"{f['kills_survived']} of {f['kills']} `kill -9`s survived with "
@@ -94,10 +112,10 @@ def _slurm() -> list[str]:
             f"{m['down_s']:.1f} s"]
 
 
-@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _fig3a, _faults, _engines,
-                                    _slurm],
-                         ids=["calibration", "sampling", "drag", "paper-fig3a", "faults",
-                              "engines", "slurm"])
+@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _fig3a, _point_load,
+                                    _faults, _engines, _slurm],
+                         ids=["calibration", "sampling", "drag", "paper-fig3a", "point-load",
+                              "faults", "engines", "slurm"])
 def test_the_readme_quotes_the_results_files(source):
     missing = [s for s in source() if " ".join(s.split()) not in README]
     assert not missing, f"README.md does not quote (stale?): {missing}"
