@@ -49,6 +49,7 @@ from granbench.engines.liggghts import (
     grain_groups,
     plate_atoms,
     read_table,
+    with_grains,
     write_data_file,
 )
 from granbench.errors import InputError
@@ -182,13 +183,7 @@ class Lammps(Liggghts):
         if case not in CASES or context.get("dimension") == 2:
             raise InputError("case", f"{case!r} has no LAMMPS deck; allowed with lammps: "
                              + ", ".join(CASES))
-        ctx = dict(context)
-        grains = None
-        if "grains_file" not in ctx and (Path(rundir) / "grains.txt").exists():
-            ctx["grains_file"] = "grains.txt"
-        if "grains_file" in ctx:
-            grains = read_table(Path(rundir) / ctx["grains_file"])
-            ctx.setdefault("radius", float(grains["radius"].mean()))
+        ctx, grains = with_grains(context, rundir)
         ctx.update(derived(ctx, grains))
         if grains is not None:
             ctx.update(_lmp(grain_groups(grains)))

@@ -170,15 +170,7 @@ class Liggghts(Engine):
         return parse_version(output_of_command([path, "-log", "none", "-h"]) or "")
 
     def render(self, case: str, context: dict[str, Any], rundir: Path) -> Path:
-        ctx = dict(context)
-        grains = None
-        # column contexts do not name their table (yet): the base write_inputs default is
-        # grains.txt, so a table of that name in the run directory is the case's grains
-        if "grains_file" not in ctx and (Path(rundir) / "grains.txt").exists():
-            ctx["grains_file"] = "grains.txt"
-        if "grains_file" in ctx:
-            grains = read_table(Path(rundir) / ctx["grains_file"])
-            ctx.setdefault("radius", float(grains["radius"].mean()))
+        ctx, grains = with_grains(context, rundir)
         density = ctx.get("density")
         if ctx.get("dimension") == 2:
             ctx.update(planar(ctx))
@@ -257,6 +249,22 @@ class Liggghts(Engine):
 
 DATA_FILE = "grains.data"
 _IDS_PER_LINE = 40  # `group NAME id ...` adds to a group: long id lists go on several lines
+
+
+def with_grains(context: dict[str, Any], rundir: Path
+                ) -> tuple[dict[str, Any], pd.DataFrame | None]:
+    """A copy of the context naming the case's grain table (when it has one) and the table,
+    with the mean radius as `radius` unless the context sets it. Column contexts do not name
+    their table (yet): the base write_inputs default is grains.txt, so a table of that name in
+    the run directory is the case's grains."""
+    ctx = dict(context)
+    if "grains_file" not in ctx and (Path(rundir) / "grains.txt").exists():
+        ctx["grains_file"] = "grains.txt"
+    if "grains_file" not in ctx:
+        return ctx, None
+    grains = read_table(Path(rundir) / ctx["grains_file"])
+    ctx.setdefault("radius", float(grains["radius"].mean()))
+    return ctx, grains
 
 
 def read_table(path: Path) -> pd.DataFrame:

@@ -196,6 +196,14 @@ def _int(path: Path, key: str, value: Any, lo: int, hi: int, why: str = "") -> i
     return value
 
 
+def _optional(path: Path, head: dict[str, Any], key: str, hi: float, what: str) -> float:
+    """study.<key>: 0 (the rule off, the default) or a number in [0, hi]."""
+    value = head.get(key, 0.0)
+    if isinstance(value, bool) or value != 0:
+        value = _number(path, key, value, 0.0, hi, what)
+    return value
+
+
 def _design(path: Path, head: dict[str, Any], scene: str, grid: dict[str, list[Any]],
             repeats: int, n_points: int) -> Design | None:
     """The adaptive design of `sampling = "adaptive"`, checked against the grid: the first
@@ -238,16 +246,11 @@ def _design(path: Path, head: dict[str, Any], scene: str, grid: dict[str, list[A
     step = head.get("step", "first_repeats")
     if step not in ("first_repeats", "fewest"):
         raise _err(path, "study.step", f"{step!r} is not allowed; one of first_repeats, fewest")
-    resolution = head.get("resolution", 0.0)
-    if isinstance(resolution, bool) or resolution != 0:
-        resolution = _number(path, "resolution", resolution, 0.0, 0.5,
-                             "a half-width of phi's interval")
+    resolution = _optional(path, head, "resolution", 0.5, "a half-width of phi's interval")
     bracket = _int(path, "bracket_repeats", head.get("bracket_repeats", 0), 0, repeats,
                    " (at most study.repeats)")
-    edge = head.get("edge_resolution", 0.0)
-    if isinstance(edge, bool) or edge != 0:
-        edge = _number(path, "edge_resolution", edge, 0.0, 1.0,
-                       "a half-width of the fitted crossing's interval in decades of P*")
+    edge = _optional(path, head, "edge_resolution", 1.0,
+                     "a half-width of the fitted crossing's interval in decades of P*")
     bed = _int(path, "bed_fail_runs", head.get("bed_fail_runs", 0), 0, repeats,
                " (at most study.repeats)")
     return Design(tuple(sorted(set(levels))), confidence, first, repeats, budget, refine,
