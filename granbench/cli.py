@@ -262,6 +262,9 @@ def cmd_run(args) -> int:
               f"{study.repeats} packings" + (f" x {k} engines" if k > 1 else "")
               + f" = {n * study.repeats * k} runs"
               + (f" + {study.repeats * k} tilt runs" if study.theta_a == "tilt" else "")
+              + (" at most: packing after packing, a point closed once it has "
+                 f"{study.bed_fail_runs} or more runs, mostly bed_failed"
+                 if study.bed_fail_runs else "")
               + f" -> {study.out}")
         for point in study.points():
             print("  " + ", ".join(f"{k}={v}" for k, v in point.items()))

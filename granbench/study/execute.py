@@ -27,6 +27,7 @@ from granbench.engines import get_engine
 from granbench.errors import Fault, GranbenchError, InputError, Interrupted
 from granbench.params import with_overrides
 from granbench.scenes.run import run_scene
+from granbench.study import sampling
 from granbench.study.pools import Pool, engine_versions, make_pool
 from granbench.study.spec import TILTS, Study
 from granbench.study.store import Store, run_id
@@ -156,6 +157,42 @@ def _run(pool: Pool, tasks: list[Task], store: Store, timeout_s: float, progress
     fn = functools.partial(run_task, workroot=str(store.root.resolve() / "work"),
                            timeout_s=timeout_s, nprocs=nprocs)
     pool.run(fn, tasks, done, log)
+
+
+# the confidence of the Wilson bound that closes a grid point (study.bed_fail_runs)
+GRID_CLOSE_CONFIDENCE = 0.95
+
+
+def closed_points(study: Study, engine: str, store: Store) -> set[sampling.PointKey]:
+    """The grid points of `engine` whose recorded runs are mostly bed_failed (the rule of
+    sampling.bed_fails at 95 %): the bed, not the scene, decides them, so they get no more
+    packings. A pure function of the records, so a resumed study closes the same points."""
+    design = sampling.Design(confidence=GRID_CLOSE_CONFIDENCE,
+                             bed_fail_runs=study.bed_fail_runs)
+    tallies: dict[sampling.PointKey, sampling.Tally] = {}
+    for rec in store.records():
+        if rec.get("kind") == study.scene and rec.get("engine") == engine:
+            t = tallies.setdefault(sampling.key_of(rec.get("point") or {}), sampling.Tally())
+            t.runs += 1
+            t.bed += (rec.get("summary") or {}).get("outcome") == "bed_failed"
+    return {p for p, t in tallies.items() if sampling.bed_fails(t, design)}
+
+
+def _run_closing(study: Study, pool: Pool, todo: list[Task], store: Store, timeout_s: float,
+                 progress: Progress, log: Callable[[str], None]) -> None:
+    """A grid study with bed_fail_runs: packing after packing (seed order), each wave without
+    the points its engine's records have closed by then."""
+    for seed in sorted({t.seed for t in todo}):
+        closed = {e: closed_points(study, e, store) for e in {t.engine for t in todo}}
+        wave = [t for t in todo if t.seed == seed]
+        run = [t for t in wave if sampling.key_of(t.point) not in closed[t.engine]]
+        if len(run) < len(wave):
+            log(f"packing {seed}: {len(wave) - len(run)} points closed as bed_fails "
+                f"(runs mostly bed_failed) get no more packings")
+        progress.total -= len(wave) - len(run)
+        _run(pool, run, store, timeout_s, progress, log, study.nprocs)
+        if procs.stopping():
+            return
 
 
 def pending(tasks: list[Task], store: Store, retry_failed: bool) -> list[Task]:
@@ -302,7 +339,10 @@ def _study(study: Study, store: Store, workers: int | None, retry_failed: bool,
                     store.put(record)
         todo = pending(tasks, store, retry_failed)
         progress.total = progress.done + len(todo)
-        _run(pool, todo, store, timeout_s, progress, log, study.nprocs)
+        if study.bed_fail_runs:
+            _run_closing(study, pool, todo, store, timeout_s, progress, log)
+        else:
+            _run(pool, todo, store, timeout_s, progress, log, study.nprocs)
         progress.close()
         if procs.stopping():  # the next run rebuilds study.h5 from the records
             return

@@ -18,7 +18,7 @@
     # resolution = 0.2          #   an undecided point stops at this interval half-width
     # bracket_repeats = 5       #   packings at least of either end of a final bracket
     # edge_resolution = 0.05    #   then more next to fitted crossings wider than this
-    # bed_fail_runs = 3         #   close a point whose runs are mostly bed_failed
+    # bed_fail_runs = 3         # close a point whose runs are mostly bed_failed (grid too)
     [fixed]                     # scene parameters shared by every run
     length_d = 12.0
     [grid]                      # lists of values; every combination is a grid point
@@ -54,7 +54,9 @@ STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out",
               "sampling", "levels", "confidence", "first_repeats", "max_runs", "refine",
               "step", "resolution", "bracket_repeats", "edge_resolution", "bed_fail_runs"}
 ADAPTIVE_KEYS = ("levels", "confidence", "first_repeats", "max_runs", "refine", "step",
-                 "resolution", "bracket_repeats", "edge_resolution", "bed_fail_runs")
+                 "resolution", "bracket_repeats", "edge_resolution")
+# scenes whose runs can end bed_failed (the bed moved by itself): study.bed_fail_runs
+BED_FAIL_SCENES = ("slider", "point-load")
 SWEEPABLE_SCENES = ("slider", "point-load", "drag")
 # how each scene gets its avalanche angle: measured by the tilt scene on the run's own 3D bed
 # ("tilt": the tilt scene, or point-tilt for the 2D layer), or a number; drag is horizontal
@@ -86,6 +88,7 @@ class Study:
     selected: tuple[str, ...] = ()  # the engines this invocation runs (`--engine`): default all
     nprocs: int = 1  # processes (LIGGGHTS MPI ranks) or threads (YADE) per run
     design: Design | None = None  # sampling = "adaptive": how packings are given out
+    bed_fail_runs: int = 0  # a grid point closed once its runs are mostly bed_failed (0: never)
 
     @property
     def run_engines(self) -> tuple[str, ...]:
@@ -95,6 +98,8 @@ class Study:
         """What study.json records: the file's definition, every engine included."""
         doc = dataclasses.asdict(self)
         doc.pop("selected")
+        if not doc["bed_fail_runs"] or self.design is not None:  # adaptive: in its design
+            doc.pop("bed_fail_runs")  # (grid studies without it keep study.json as before)
         if doc.pop("design") is not None:  # grid studies keep their study.json as before
             doc["sampling"] = {"mode": "adaptive", **doc_design(self.design)}
         doc["engines"] = list(self.engines)
@@ -251,10 +256,17 @@ def _design(path: Path, head: dict[str, Any], scene: str, grid: dict[str, list[A
                    " (at most study.repeats)")
     edge = _optional(path, head, "edge_resolution", 1.0,
                      "a half-width of the fitted crossing's interval in decades of P*")
-    bed = _int(path, "bed_fail_runs", head.get("bed_fail_runs", 0), 0, repeats,
-               " (at most study.repeats)")
+    bed = _bed_fail_runs(path, head, scene, repeats)
     return Design(tuple(sorted(set(levels))), confidence, first, repeats, budget, refine,
                   step, float(resolution), bracket, float(edge), bed)
+
+
+def _bed_fail_runs(path: Path, head: dict[str, Any], scene: str, repeats: int) -> int:
+    if "bed_fail_runs" in head and scene not in BED_FAIL_SCENES:
+        raise _err(path, "study.bed_fail_runs", f"scene {scene} has no bed_failed outcome; "
+                   "allowed with " + ", ".join(BED_FAIL_SCENES))
+    return _int(path, "bed_fail_runs", head.get("bed_fail_runs", 0), 0, repeats,
+                " (at most study.repeats)")
 
 
 def load(path: Path, engine: str | None = None, out: str | None = None,
@@ -306,7 +318,8 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
     design = _design(path, head, scene, grid, repeats, n_points)
     study = Study(str(path), head.get("name", path.stem), scene, engines, repeats, theta_a,
                   out or head.get("out", f"results/{path.stem}"), fixed, grid, tilt,
-                  selected, _nprocs(path, head, nprocs, selected or engines), design)
+                  selected, _nprocs(path, head, nprocs, selected or engines), design,
+                  _bed_fail_runs(path, head, scene, repeats))
     try:
         with_overrides(tilt_type(), tilt)
     except InputError as exc:

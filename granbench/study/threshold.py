@@ -85,6 +85,27 @@ def from_study(root: Path) -> dict[str, Any]:
         raise InputError("DIR", f"{root}: no point-load runs recorded yet")
     out = point_findings(runs, store.table(tilt_kind(spec["scene"])))
     out["theta_a"] = spec.get("theta_a")
+    out["closed"] = closed(runs, sorted(spec.get("grid", {})), spec.get("bed_fail_runs", 0))
+    return out
+
+
+def closed(runs: pd.DataFrame, keys: list[str], bed_fail_runs: int) -> list[dict[str, Any]]:
+    """The grid points the study closed (study.bed_fail_runs): their runs were mostly
+    bed_failed, so they got no more packings (the rule of study.execute.closed_points)."""
+    from granbench.study import sampling
+    from granbench.study.execute import GRID_CLOSE_CONFIDENCE
+
+    if not bed_fail_runs or not keys or not set(keys) <= set(runs):
+        return []
+    design = sampling.Design(confidence=GRID_CLOSE_CONFIDENCE, bed_fail_runs=bed_fail_runs)
+    bed = runs.get("outcome", pd.Series("", index=runs.index)) == "bed_failed"
+    out = []
+    for point, group in runs.groupby(keys):
+        t = sampling.Tally(runs=len(group), bed=int(bed[group.index].sum()))
+        if sampling.bed_fails(t, design):
+            values = point if isinstance(point, tuple) else (point,)
+            out.append({**dict(zip(keys, values, strict=True)), "runs": len(group),
+                        "bed_failed": t.bed})
     return out
 
 
@@ -108,6 +129,11 @@ def point_lines(f: dict[str, Any]) -> list[str]:
         out.append(f"  dtheta {r['delta_theta_deg']:g}: {num(r['p_star_mean'])} "
                    f"[{num(r['p_star_lo'])}, {num(r['p_star_hi'])}] n {r['destabilized']} of "
                    f"{r['ok']} (bed_failed {r['bed_failed']})")
+    for c in f.get("closed", []):
+        out.append("closed: " + ", ".join(f"{k} {v:g}" for k, v in c.items()
+                                         if k not in ("runs", "bed_failed"))
+                   + f" after {c['runs']} runs, {c['bed_failed']} bed_failed (no threshold; "
+                   "no more packings)")
     out.append(f"trend (paper: the threshold falls towards theta_a): Spearman rho "
                f"{num(t['rho'])}, p {num(t['p'])} over {t['n']} runs: "
                f"{'reproduced' if t['falls_towards_theta_a'] else 'not shown'}")
