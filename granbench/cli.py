@@ -437,7 +437,7 @@ def cmd_findings(args) -> int:
 
     root = _study_dir(args.dir)
     scene = _study_json(root).get("scene")
-    if scene in ("point-load", "point_load") and args.slower is None:
+    if scene == "point-load" and args.slower is None:
         from granbench.study import threshold
 
         f = threshold.from_study(root)

@@ -33,7 +33,8 @@ import pytest
 from slider_checks import BED_FAIL_CASE, SLIDER_L_STAR
 
 from granbench.engines import liggghts, reference, yade
-from granbench.scenes.run import prepare_bed, run_scene
+from granbench.scenes.bed import prepare_bed
+from granbench.scenes.run import run_scene
 from granbench.scenes.slider import SliderParams
 
 ENGINES = {"reference": reference.ENGINE, "liggghts": liggghts.ENGINE, "yade": yade.ENGINE}

@@ -32,7 +32,9 @@ from granbench.reference.contacts import ContactLaw, Material
 from granbench.reference.drag import driven
 from granbench.reference.simulation import Simulation
 from granbench.scenes import drag
-from granbench.scenes.run import bed_key, cache_dir, run_scene
+from granbench.scenes.bed import bed_key
+from granbench.scenes.run import run_scene
+from granbench.scenes.stage import cache_dir
 
 ENGINES = {name: get_engine(name) for name in NAMES}
 SMALL = dict(length_d=8.0, width_d=6.0, depth_d=3.0, diameter_m=6e-3, young_pa=5e6,

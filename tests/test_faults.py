@@ -27,6 +27,7 @@ from granbench.errors import Fault, InputError, Interrupted
 from granbench.runner import execute
 from granbench.study import execute as study_exec
 from granbench.study import spec, store
+from granbench.study import tasks as study_tasks
 from granbench.study.pools import LocalPool
 from granbench.study.store import Store
 
@@ -172,7 +173,7 @@ def write(tmp_path: Path, text: str = STUDY, name: str = "s.toml") -> Path:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_stops_the_queue_and_keeps_finished_runs(tmp_path, monkeypatch, sig):
     calls: list[str] = []
-    monkeypatch.setattr(study_exec, "run_task", fake_run_task(calls, slow=60))
+    monkeypatch.setattr(study_tasks, "run_task", fake_run_task(calls, slow=60))
     monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))
     study = spec.load(write(tmp_path), out=str(tmp_path / "out"))
 
@@ -257,7 +258,7 @@ def test_out_that_cannot_be_a_directory(tmp_path, capsys, where):
 
 def test_disk_full_stops_the_study_with_one_line(tmp_path, monkeypatch, capsys):
     calls: list[str] = []
-    monkeypatch.setattr(study_exec, "run_task", fake_run_task(calls, slow=None))
+    monkeypatch.setattr(study_tasks, "run_task", fake_run_task(calls, slow=None))
     monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))
     real = store.atomic_write
     written: list[Path] = []
@@ -299,7 +300,7 @@ def test_atomic_write_fsyncs_before_the_rename_and_cleans_up(tmp_path, monkeypat
 def test_damaged_records_are_passed_over_then_quarantined_and_redone(tmp_path, monkeypatch,
                                                                       capsys):
     calls: list[str] = []
-    monkeypatch.setattr(study_exec, "run_task", fake_run_task(calls, slow=None))
+    monkeypatch.setattr(study_tasks, "run_task", fake_run_task(calls, slow=None))
     monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))
     path, out = write(tmp_path), tmp_path / "out"
     assert run_cli(["run", str(path), "--out", str(out)], capsys)[0] == 0

@@ -11,7 +11,7 @@ import pytest
 
 from granbench.cli import main
 from granbench.errors import InputError
-from granbench.study import execute, spec, threshold
+from granbench.study import execute, spec, tasks, threshold
 from granbench.study.store import Store
 
 STUDY = """
@@ -66,7 +66,7 @@ def runs_per_point(root: Path) -> dict[float, int]:
 
 def test_a_point_that_always_fails_is_closed_after_four_packings(tmp_path, monkeypatch):
     run, _ = fake_runner()
-    monkeypatch.setattr(execute, "run_task", run)
+    monkeypatch.setattr(tasks, "run_task", run)
     out = tmp_path / "out"
     study = spec.load(write(tmp_path, STUDY), out=str(out))
     execute.run_study(study, workers=2, quiet=True, log=lambda m: None)
@@ -89,13 +89,13 @@ def test_a_point_that_always_fails_is_closed_after_four_packings(tmp_path, monke
 def test_a_killed_study_resumes_to_the_same_records(tmp_path, monkeypatch):
     path = write(tmp_path, STUDY)
     run, _ = fake_runner()
-    monkeypatch.setattr(execute, "run_task", run)
+    monkeypatch.setattr(tasks, "run_task", run)
     ref = tmp_path / "ref"
     execute.run_study(spec.load(path, out=str(ref)), workers=1, quiet=True, log=lambda m: None)
     out = tmp_path / "out"
     for _ in range(30):  # killed after every 3 runs until it finishes
         run, _ = fake_runner(crash_after=3)
-        monkeypatch.setattr(execute, "run_task", run)
+        monkeypatch.setattr(tasks, "run_task", run)
         try:
             execute.run_study(spec.load(path, out=str(out)), workers=1, quiet=True,
                               log=lambda m: None)

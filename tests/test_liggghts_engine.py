@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from granbench import contact
+from granbench import contact, contract
 from granbench.engines.base import Found
 from granbench.engines.liggghts import ENGINE, Liggghts
 from granbench.errors import InputError
@@ -39,7 +39,8 @@ def impact_context(**overrides: Any) -> dict[str, Any]:
         dt=dt, steps=153, dump_every=5, check_every=20, seed=10007, model="hertz", radius=R,
         density=RHO, young=E, poisson=NU, restitution=1.0, friction=0.3, rolling_friction=0.0,
         wall_young=E, wall_poisson=NU, hooke_kn=1e8, hooke_kn_wall=1e8, char_velocity=V,
-        gravity=0.0, theta_deg=0.0, geometry="pair", gap=2e-5, speed=V, tangential_speed=0.0)
+        gravity=0.0, theta_deg=0.0, geometry="pair", gap=2e-5, speed=V, tangential_speed=0.0,
+        **contract.words("free", ("particles",)))
     ctx.update(overrides)
     ctx.setdefault("damping_ratio", contact.damping_ratio(ctx["model"], ctx["restitution"]))
     return ctx

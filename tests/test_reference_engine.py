@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from granbench import contact
+from granbench import contact, contract
 from granbench.engines.reference import ENGINE, Reference
 from granbench.pipeline import run_case
 from granbench.reference.output import COLUMNS
@@ -16,7 +16,8 @@ R, RHO, E, NU = 1e-3, 2500.0, 5e7, 0.25
 
 
 def incline_ctx(**over):
-    ctx = {"case": "incline", "body": "pair", "model": "hertz", "natoms": 2, "radius": R,
+    ctx = {"case": "incline", **contract.words("free", ("particles",)), "body": "pair",
+           "model": "hertz", "natoms": 2, "radius": R,
            "density": RHO, "young": E, "poisson": NU, "restitution": 0.5,
            "damping_ratio": contact.damping_ratio("hertz", 0.5), "friction": 0.3,
            "rolling_friction": 0.0, "wall_young": E, "wall_poisson": NU, "hooke_kn": 200.0,

@@ -15,7 +15,7 @@ import pytest
 
 from granbench.cli import main
 from granbench.errors import InputError
-from granbench.study import execute, sampling, spec
+from granbench.study import execute, sampling, spec, tasks
 from granbench.study.store import Store
 
 GRID = [{"delta_theta_deg": dt, "p_star": p} for dt in (2.0, 4.0, 6.0)
@@ -263,7 +263,7 @@ def records(root: Path) -> dict[str, dict]:
 def test_resume_mid_round_and_worker_count_give_the_same_records(tmp_path, monkeypatch, text):
     path = write(tmp_path, text)
     run, _ = fake_runner()
-    monkeypatch.setattr(execute, "run_task", run)
+    monkeypatch.setattr(tasks, "run_task", run)
     ref = tmp_path / "ref"
     execute.run_study(spec.load(path, out=str(ref)), workers=1, quiet=True, log=lambda m: None)
     expected = records(ref)
@@ -274,7 +274,7 @@ def test_resume_mid_round_and_worker_count_give_the_same_records(tmp_path, monke
     hit = []
     for _ in range(60):
         run, calls = fake_runner(crash_after=8)
-        monkeypatch.setattr(execute, "run_task", run)
+        monkeypatch.setattr(tasks, "run_task", run)
         try:
             execute.run_study(spec.load(path, out=str(out)), workers=1, quiet=True,
                               log=lambda m: None)
@@ -289,14 +289,14 @@ def test_resume_mid_round_and_worker_count_give_the_same_records(tmp_path, monke
             break
     assert any(r >= 1 and mid for r, mid in hit) and hit[-1][0] >= 2
     run, calls = fake_runner()
-    monkeypatch.setattr(execute, "run_task", run)
+    monkeypatch.setattr(tasks, "run_task", run)
     execute.run_study(spec.load(path, out=str(out)), workers=2, quiet=True, log=lambda m: None)
     assert records(out) == expected
     assert not set(calls) & set(records(ref)) - set(calls)  # nothing already stored re-ran
     assert len(calls) == len(set(calls))
     # run again: finished, nothing runs
     run, calls = fake_runner()
-    monkeypatch.setattr(execute, "run_task", run)
+    monkeypatch.setattr(tasks, "run_task", run)
     execute.run_study(spec.load(path, out=str(out)), workers=2, quiet=True, log=lambda m: None)
     assert calls == []
 
@@ -310,7 +310,7 @@ def test_status_dry_run_and_report_of_an_adaptive_study(tmp_path, monkeypatch, c
                             "x 3 packings = 45 runs;")
     assert "budget 100 runs (full grid: 120)" in first
     run, _ = fake_runner(50)
-    monkeypatch.setattr(execute, "run_task", run)
+    monkeypatch.setattr(tasks, "run_task", run)
     with pytest.raises(Crash):
         execute.run_study(spec.load(path, out=str(out)), workers=1, quiet=True,
                           log=lambda m: None)
@@ -324,7 +324,7 @@ def test_status_dry_run_and_report_of_an_adaptive_study(tmp_path, monkeypatch, c
     assert lines[1].startswith("  reference: adaptive, round 1: ")
     assert f"{n} of 100 budget runs done, {100 - n} left" in lines[1]
     run, _ = fake_runner()
-    monkeypatch.setattr(execute, "run_task", run)
+    monkeypatch.setattr(tasks, "run_task", run)
     execute.run_study(spec.load(path, out=str(out)), workers=1, quiet=True, log=lambda m: None)
     assert main(["status", str(out)]) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -468,7 +468,7 @@ def test_bed_fails_closes_points_in_a_study_and_a_resumed_study_agrees(tmp_path,
     path = write(tmp_path, text)
     bad = {(2.0, 0.3), (4.0, 1.0)}  # inside the window: undecided, they would be fed
     run, _ = bed_runner(bad)
-    monkeypatch.setattr(execute, "run_task", run)
+    monkeypatch.setattr(tasks, "run_task", run)
     ref = tmp_path / "ref"
     execute.run_study(spec.load(path, out=str(ref)), workers=1, quiet=True, log=lambda m: None)
     expected = records(ref)
@@ -476,7 +476,7 @@ def test_bed_fails_closes_points_in_a_study_and_a_resumed_study_agrees(tmp_path,
     out = tmp_path / "out"
     for _ in range(40):
         run, _ = bed_runner(bad, crash_after=15)
-        monkeypatch.setattr(execute, "run_task", run)
+        monkeypatch.setattr(tasks, "run_task", run)
         try:
             execute.run_study(spec.load(path, out=str(out)), workers=1, quiet=True,
                               log=lambda m: None)
@@ -484,7 +484,7 @@ def test_bed_fails_closes_points_in_a_study_and_a_resumed_study_agrees(tmp_path,
         except Crash:
             pass
     run, _ = bed_runner(bad)
-    monkeypatch.setattr(execute, "run_task", run)
+    monkeypatch.setattr(tasks, "run_task", run)
     execute.run_study(spec.load(path, out=str(out)), workers=2, quiet=True, log=lambda m: None)
     assert records(out) == expected
     progress = json.loads((out / "sampling.json").read_text())["reference"]
@@ -501,7 +501,7 @@ def test_bed_fails_closes_points_in_a_study_and_a_resumed_study_agrees(tmp_path,
     # the same file without the rule feeds them up to the cap
     path = write(tmp_path, text.replace("bed_fail_runs = 3", ""), "plain.toml")
     run, _ = bed_runner(bad)
-    monkeypatch.setattr(execute, "run_task", run)
+    monkeypatch.setattr(tasks, "run_task", run)
     execute.run_study(spec.load(path, out=str(tmp_path / "plain")), workers=1, quiet=True,
                       log=lambda m: None)
     plain = Store(tmp_path / "plain").table("slider")

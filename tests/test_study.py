@@ -15,7 +15,7 @@ import pytest
 
 from granbench.engines import ENGINES
 from granbench.errors import InputError
-from granbench.study import execute, spec
+from granbench.study import spec, tasks
 from granbench.study.analysis import wilson
 from granbench.study.store import Store
 
@@ -195,7 +195,7 @@ def test_engine_list_and_engine_option(tmp_path):
     assert single.engines == ("reference",) and single.as_json()["engine"] == "reference"
     # the avalanche angle is measured per engine and packing, each on its own run
     tilt = spec.load(write(tmp_path, MULTI.replace("theta_a = 28.0", 'theta_a = "tilt"')))
-    ids = {execute.tilt_task(tilt, e, s, "v1").id for e in tilt.engines for s in range(2)}
+    ids = {tasks.tilt_task(tilt, e, s, "v1").id for e in tilt.engines for s in range(2)}
     assert len(ids) == 4
 
 

@@ -31,7 +31,8 @@ from granbench.bench.deck_edits import edited_copy, launch_ok, replace_line
 from granbench.bench.scene_accuracy import timed
 from granbench.engines import get_engine
 from granbench.parse.liggghts_dump import read_dump
-from granbench.scenes.run import prepare_bed, run_scene
+from granbench.scenes.bed import prepare_bed
+from granbench.scenes.run import run_scene
 from granbench.scenes.slider import SliderParams, slider_context
 
 ROOT = Path(__file__).resolve().parents[2]

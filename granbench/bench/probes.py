@@ -62,7 +62,7 @@ def prepare_box(size: str, workdir: Path) -> pd.DataFrame:
     """The packed bed (Hertz; cached): poured by LIGGGHTS when installed (seconds), else by
     the reference engine (a minute)."""
     from granbench.engines import get_engine
-    from granbench.scenes.run import prepare_bed
+    from granbench.scenes.bed import prepare_bed
 
     engine = get_engine("liggghts")
     if engine.find() is None:

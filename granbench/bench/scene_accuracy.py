@@ -48,8 +48,10 @@ from granbench.engines.base import Engine
 from granbench.errors import InputError
 from granbench.params import as_dict
 from granbench.runner import RunResult
+from granbench.scenes.bed import prepare_bed
 from granbench.scenes.point_load import prepare_layer
-from granbench.scenes.run import SceneResult, prepare_bed, run_scene
+from granbench.scenes.run import run_scene
+from granbench.scenes.stage import SceneResult
 
 SCENES = ("tilt", "point-load", "drag", "slider")
 TIMEOUT_S = 1800.0

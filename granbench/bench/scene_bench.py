@@ -31,7 +31,8 @@ from pathlib import Path
 from typing import Any
 
 from granbench.engines import get_engine
-from granbench.scenes.run import prepare_bed, run_scene
+from granbench.scenes.bed import prepare_bed
+from granbench.scenes.run import run_scene
 from granbench.scenes.slider import SliderParams
 from granbench.scenes.tilt import TiltParams, avalanche_angle
 

@@ -33,7 +33,8 @@ from granbench.bench.deck_edits import edited_copy, launch, launch_ok, replace_l
 from granbench.engines import get_engine
 from granbench.pipeline import run_case
 from granbench.scenes import bed as bed_scene
-from granbench.scenes.run import prepare_bed, run_scene
+from granbench.scenes.bed import prepare_bed
+from granbench.scenes.run import run_scene
 from granbench.scenes.tilt import TiltParams
 
 ROOT = Path(__file__).resolve().parents[2]

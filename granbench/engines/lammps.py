@@ -180,7 +180,7 @@ class Lammps(Liggghts):
         return parse_version(output_of_command([path, "-log", "none", "-nocite", "-h"]) or "")
 
     def render(self, case: str, context: dict[str, Any], rundir: Path) -> Path:
-        if case not in CASES or context.get("dimension") == 2:
+        if case not in CASES or context["domain"] == "layer_2d":
             raise InputError("case", f"{case!r} has no LAMMPS deck; allowed with lammps: "
                              + ", ".join(CASES))
         ctx, grains = with_grains(context, rundir)

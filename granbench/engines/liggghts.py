@@ -103,7 +103,7 @@ def _materials(ctx: dict[str, Any], e1: float, e2: float) -> dict[str, Any]:
     the grains' rolling friction). Pair matrices are row-major, n x n."""
     mu, mu_r = ctx["friction"], ctx["rolling_friction"]
     young, poisson = [e1, e2], [ctx["poisson"], ctx["wall_poisson"]]
-    if ctx.get("case") in ("slider", "drag"):
+    if ctx["plate"]:
         young.append(e1)
         poisson.append(ctx["poisson"])
     n = len(young)
@@ -117,10 +117,10 @@ def _materials(ctx: dict[str, Any], e1: float, e2: float) -> dict[str, Any]:
 
 
 def _domain(ctx: dict[str, Any]) -> dict[str, Any]:
-    """Simulation box, neighbour method and skin for the case."""
+    """Simulation box, neighbour method and skin for the case's domain (its contract word)."""
     lo, hi = list(map(float, ctx["box_lo"])), list(map(float, ctx["box_hi"]))
-    case = ctx.get("case")
-    if case in ("bed", "tilt", "slider", "drag"):
+    domain = ctx["domain"]
+    if domain == "packed_bed":
         d = 2.0 * float(ctx["radius"])
         walls = ctx["lateral"] == "walls"
         dom_lo = [lo[0] - d, lo[1] - d] if walls else [0.0, 0.0]
@@ -129,14 +129,14 @@ def _domain(ctx: dict[str, Any]) -> dict[str, Any]:
         return {"lig_dom_lo": dom_lo + [lo[2] - d], "lig_dom_hi": dom_hi + [hi[2] + d],
                 "lig_boundary": ["f", "f", "f"] if walls else ["p", "p", "f"],
                 "lig_neighbor": "bin", "lig_sort": True, "lig_skin": float(ctx["skin"])}
-    if case in ("point_bed", "point_load"):
+    if domain == "layer_2d":
         # 2D (render remapped box_lo/hi to LIGGGHTS' x-y plane): walls x and y, z periodic
         # and thin (the disks sit at z = 0)
         d = 2.0 * float(ctx["radius"])
         return {"lig_dom_lo": [lo[0] - d, lo[1] - d, -d], "lig_dom_hi": [hi[0] + d, hi[1] + d, d],
                 "lig_boundary": ["f", "f", "p"], "lig_neighbor": "bin", "lig_sort": True,
                 "lig_skin": float(ctx["skin"])}
-    if case == "gas":
+    if domain == "periodic_cube":
         lbox = float(ctx["lbox"])
         return {"lig_dom_lo": [0.0] * 3, "lig_dom_hi": [lbox] * 3, "lig_boundary": ["p"] * 3,
                 "lig_neighbor": "bin",

@@ -81,24 +81,18 @@ class Reference(Engine):
         return [found.path if a in ("python3", self.descriptor.binary) else a for a in argv]
 
     def parse(self, rundir: Path) -> dict[str, pd.DataFrame]:
-        """particles (verification cases), grains + series (bed, point_bed), series (tilt,
-        slider, drag, point_load): which
-        tables a run wrote follows from the case named in its deck."""
+        """The tables the deck's contract words say the run wrote (granbench.contract):
+        particles (verification cases), or grains and a series (a bed or a layer being
+        prepared), or a series alone, with the columns the deck names."""
         rundir = Path(rundir)
-        case = json.loads((rundir / self.descriptor.deck_name).read_text()).get("case")
-        if case in ("bed", "point_bed"):
-            return {name: output.read_named(rundir, name, cols)
-                    for name, cols in output.SCENE_TABLES.items()}
-        if case == "tilt":
-            return {"series": output.read_named(rundir, "series", output.TILT_SERIES)}
-        if case == "slider":
-            return {"series": output.read_named(rundir, "series", output.SLIDER_SERIES)}
-        if case == "drag":
-            return {"series": output.read_named(rundir, "series", output.DRAG_SERIES)}
-        if case == "point_load":
-            return {"series": output.read_named(rundir, "series",
-                                                output.POINT_LOAD_SERIES)}
-        return {"particles": output.read_table(rundir)}
+        ctx = json.loads((rundir / self.descriptor.deck_name).read_text())
+        writes = ctx["writes"]
+        if "particles" in writes:
+            return {"particles": output.read_table(rundir)}
+        tables = {"series": output.read_named(rundir, "series", tuple(ctx["series_columns"]))}
+        if "grains" in writes:
+            tables["grains"] = output.read_named(rundir, "grains", output.SCENE_TABLES["grains"])
+        return tables
 
 
 ENGINE = Reference()

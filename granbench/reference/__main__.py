@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from granbench.errors import InputError
-from granbench.reference import cases, drag, output, point_load, scenes
+from granbench.reference import cases, drag, output, point_load, scenes, slider
 from granbench.reference.neighbours import BlownUp
 
 
@@ -27,10 +27,11 @@ def main(argv: list[str]) -> int:
     t0 = time.perf_counter()
     try:
         ctx = json.loads(deck.read_text())
-        if ctx.get("case") in scenes.SCENES + point_load.CASES + ("drag",):
-            run = (point_load.run if ctx["case"] in point_load.CASES
-                   else drag.run_drag if ctx["case"] == "drag" else scenes.run)
-            outcome, tables = run(ctx, deck.parent)
+        runs = {**dict.fromkeys(scenes.SCENES, scenes.run),
+                **dict.fromkeys(point_load.CASES, point_load.run),
+                "slider": slider.run_slider, "drag": drag.run_drag}
+        if ctx.get("case") in runs:
+            outcome, tables = runs[ctx["case"]](ctx, deck.parent)
             for name, table in tables.items():
                 output.write_named(table, deck.parent, name)
             summary = f"{ctx['case']}: {outcome.steps} steps {outcome.reason}".rstrip()

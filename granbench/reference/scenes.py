@@ -24,7 +24,7 @@ from granbench.reference import cases
 from granbench.reference.simulation import Outcome, Simulation
 from granbench.reference.walls import PlaneWall
 
-SCENES = ("bed", "tilt", "slider")
+SCENES = ("bed", "tilt")
 REQUIRED = cases.REQUIRED + ("lateral", "lx", "ly", "lz", "grains_file")
 
 
@@ -186,10 +186,8 @@ def run_tilt(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd
 
 
 def run(ctx: dict[str, Any], deck_dir: Path) -> tuple[Outcome, dict[str, pd.DataFrame]]:
+    """The bed and tilt cases (the slider and drag cases build on this module:
+    reference.slider, reference.drag)."""
     if ctx.get("case") == "bed":
         return run_bed(ctx, deck_dir)
-    if ctx.get("case") == "slider":
-        from granbench.reference import slider  # it builds on this module
-
-        return slider.run_slider(ctx, deck_dir)
     return run_tilt(ctx, deck_dir)

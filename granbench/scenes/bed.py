@@ -11,15 +11,19 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from granbench import contact
+from granbench import contact, contract
+from granbench.engines.base import Engine
 from granbench.errors import InputError
 from granbench.params import param
+from granbench.pipeline import run_case
 from granbench.scenes import packing
 from granbench.scenes.grains import GRAVITY, GrainParams
+from granbench.scenes.stage import Scene, SceneResult, Stage, prepare
 
 
 @dataclass(frozen=True)
@@ -92,7 +96,8 @@ def bed_context(p: BedParams, grains: pd.DataFrame) -> dict[str, Any]:
     steps = math.ceil(p.max_settle_s / p.dt)
     v_max = GRAVITY * fall * 2
     return {
-        "case": "bed", **pour_material(p), "natoms": len(grains),
+        "case": "bed", **contract.words("packed_bed", ("grains", "series"), ("time", "ke")),
+        **pour_material(p), "natoms": len(grains),
         "lateral": p.lateral, "lx": p.lx, "ly": p.ly, "lz": lz,
         "box_lo": [-d if p.lateral == "walls" else -1e9, -d if p.lateral == "walls" else -1e9,
                    -d],
@@ -142,3 +147,65 @@ def relax_context(p: BedParams, bed: pd.DataFrame) -> dict[str, Any]:
     ctx["min_steps"] = math.ceil(p.relax_s / p.dt)
     ctx["steps"] = max(ctx["steps"], ctx["min_steps"])
     return ctx
+
+
+def _make_bed(engine: Engine, p: BedParams, outdir: Path, timeout_s: float, nprocs: int
+              ) -> SceneResult:
+    """Pour and settle, level, relax: the engine runs of a bed not prepared yet."""
+    grains = initial_grains(p)
+    run, tables = run_case(engine, "bed", bed_context(p, grains), outdir / "bed", timeout_s,
+                           nprocs, params=dataclasses.asdict(p), inputs={"grains": grains})
+    if not run.ok:
+        return SceneResult("bed", run)
+    settled = tables["grains"].merge(grains[["id", "frozen"]], on="id")
+    bed = level_bed(p, settled)
+    if p.relax_s > 0:
+        run, relaxed = run_case(engine, "bed", relax_context(p, bed), outdir / "bed-relax",
+                                timeout_s, nprocs, params=dataclasses.asdict(p),
+                                inputs={"grains": bed})
+        if not run.ok:
+            return SceneResult("bed", run)
+        bed = relaxed["grains"].merge(bed[["id", "frozen"]], on="id")
+        tables = {**tables, "relax_series": relaxed["series"]}
+    return SceneResult("bed", run, measure_bed(p, bed), {"bed": bed, **tables})
+
+
+BED_FIELDS = tuple(f.name for f in dataclasses.fields(BedParams))
+STAGE = Stage("bed", "bed", BED_FIELDS, _make_bed, measure_bed)
+
+
+def bed_only(p: BedParams) -> BedParams:
+    """The bed fields of a tilt, slider or drag parameter set."""
+    return BedParams(**{n: getattr(p, n) for n in BED_FIELDS})
+
+
+def bed_key(p: BedParams, engine: str, version: str) -> str:
+    return STAGE.key(p, engine, version)
+
+
+def prepare_bed(engine: Engine, p: BedParams, outdir: Path, timeout_s: float,
+                nprocs: int = 1) -> SceneResult:
+    """The prepared bed of p's bed fields (made, or reused from the cache). `nprocs`:
+    processes (LIGGGHTS MPI ranks) or threads (YADE) per engine run."""
+    return prepare(STAGE, engine, bed_only(p), outdir, timeout_s, nprocs)
+
+
+def bed_for(engine: Engine, p: BedParams, outdir: Path, timeout_s: float, nprocs: int,
+            prepared: SceneResult | None) -> SceneResult:
+    """`prepared` (a bed from prepare_bed) or p's own prepared bed."""
+    return prepared if prepared is not None else prepare_bed(engine, p, outdir, timeout_s,
+                                                             nprocs)
+
+
+def run_bed(engine: Engine, p: BedParams, outdir: Path, timeout_s: float = 3600.0,
+            prepared: SceneResult | None = None, nprocs: int = 1) -> SceneResult:
+    return bed_for(engine, p, outdir, timeout_s, nprocs, prepared)
+
+
+def _build(p: BedParams) -> tuple[dict[str, Any], dict[str, pd.DataFrame]]:
+    grains = initial_grains(p)
+    return bed_context(p, grains), {"grains": grains}
+
+
+SCENE = Scene("bed", BedParams, "pour, settle and level a bed", run_bed, _build,
+              series=("time", "ke"))

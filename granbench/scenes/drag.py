@@ -43,16 +43,19 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 from scipy import stats
 
-from granbench import contact
+from granbench import contact, contract
+from granbench.engines.base import Engine
 from granbench.errors import InputError
 from granbench.params import fields_of, param
-from granbench.scenes.bed import BedParams
+from granbench.pipeline import run_case
+from granbench.scenes.bed import BedParams, bed_for, initial_grains
 from granbench.scenes.grains import GRAVITY
 from granbench.scenes.slider import (
     PlateSize,
@@ -62,6 +65,7 @@ from granbench.scenes.slider import (
     sole_count,
     sole_pitch_min,
 )
+from granbench.scenes.stage import Scene, SceneResult
 
 # the series every engine returns (YADE's is converted from its one-particle table)
 SERIES = ("time", "x", "y", "z", "vx", "vy", "vz", "fx_drive", "fz_contact")
@@ -162,7 +166,8 @@ def drag_context(p: DragParams, bed: pd.DataFrame, surface_z: float) -> dict[str
     steps_drag = math.ceil(p.max_time_s / p.dt / sample) * sample
     v_ref = 10.0 * math.sqrt(GRAVITY * d) + v  # far above anything a slow drag stirs up
     return {
-        "case": "drag", **p.material_context(), "natoms": len(bed) + len(plate),
+        "case": "drag", **contract.words("packed_bed", ("series",), SERIES, plate=True),
+        **p.material_context(), "natoms": len(bed) + len(plate),
         "n_grains": len(bed), "lateral": p.lateral, "lx": p.lx, "ly": p.ly, "lz": lz,
         "theta_deg": 0.0, "slider_mass": p.mass_kg, "slider_weight": p.mass_kg * GRAVITY,
         "slider_friction": p.slider_friction, "slider_x0": x0, "slider_y0": y0,
@@ -269,3 +274,34 @@ def _profiles(mid: np.ndarray, ratio: np.ndarray, z: np.ndarray, z0: float, d: f
         dz = (np.bincount(k, weights=z, minlength=n) / count - z0) / d
     return {"mu_profile": [round(float(v), 5) if np.isfinite(v) else None for v in mu],
             "sink_profile_d": [round(float(v), 5) if np.isfinite(v) else None for v in dz]}
+
+
+def run_drag(engine: Engine, p: DragParams, outdir: Path, timeout_s: float = 3600.0,
+             prepared: SceneResult | None = None, nprocs: int = 1) -> SceneResult:
+    """Prepared horizontal bed -> plate dragged at drive_speed -> mu over the steady travel."""
+    prepared = bed_for(engine, p, outdir, timeout_s, nprocs, prepared)
+    if not prepared.run.ok:
+        return prepared
+    bed, surface = prepared.tables["bed"], prepared.summary["surface_height_m"]
+    ctx = drag_context(p, bed, surface)
+    inputs = {"grains": bed, "slider": slider_spheres(p)}
+    run, tables = run_case(engine, "drag", ctx, outdir / "drag", timeout_s, nprocs,
+                           params=dataclasses.asdict(p), inputs=inputs)
+    if not run.ok:
+        return SceneResult("drag", run)
+    series = drag_series(tables)
+    summary = drag_outcome(series, p, surface)
+    summary["bed_reused"] = prepared.summary["reused"]
+    return SceneResult("drag", run, summary, {"series": series})
+
+
+def _build(p: DragParams) -> tuple[dict[str, Any], dict[str, pd.DataFrame]]:
+    grains = initial_grains(p)
+    return (drag_context(p, grains, p.depth_d * p.diameter_m),
+            {"grains": grains, "slider": slider_spheres(p)})
+
+
+SCENE = Scene("drag", DragParams,
+              "drag a slider at imposed velocity on a horizontal bed: mu(P*)", run_drag, _build,
+              series=SERIES, outcomes=("steady", "undecided"), sweep=True,
+              quantity=("mu", "friction coefficient mu"))

@@ -13,7 +13,7 @@ the loaded length is L = n_loaded d, so the pressure is P = F_total / (L t) and
 P* = P / (rho g d) = F_total / (n_loaded d t rho g d).
 
 Flow (run_point_load): `point_bed` pours a loose cloud (packing.loose_cloud, dim=2) onto
-the base and settles it (cached like scenes.run.prepare_bed); granbench picks the surface
+the base and settles it (cached like the 3D bed: scenes.stage); granbench picks the surface
 grains (the top grain, highest z + r, of each column bin of width fit_bin_d d) and the
 n_loaded consecutive ones nearest mid-width; `point_load` brings gravity to theta (at
 approach_rate_deg_s, or at once), relaxes (at least relax_s, then until the KE per disk <
@@ -35,8 +35,6 @@ the loaded ones (they are pushed in by definition), slope_deg = atan(b) in degre
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,15 +43,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from granbench import contract
 from granbench.engines.base import Engine
 from granbench.errors import InputError
 from granbench.params import param
 from granbench.pipeline import run_case
-from granbench.runner import RunResult, RunStatus
 from granbench.scenes import packing
 from granbench.scenes.crossing import first_crossing
 from granbench.scenes.grains import GRAVITY, GrainParams
-from granbench.scenes.run import SceneResult, cache_dir, publish_csv
+from granbench.scenes.stage import Scene, SceneResult, Stage, prepare
 
 SERIES = ("time", "load", "slope_deg", "ke")
 
@@ -191,6 +189,7 @@ def bed_context(p: LayerParams, grains: pd.DataFrame) -> dict[str, Any]:
     fall = math.sqrt(2 * lz / GRAVITY)
     m = float(disk_mass(d / 2, p))
     return {**_common(p, grains, lz), "case": "point_bed", "theta_deg": 0.0,
+            **contract.words("layer_2d", ("grains", "series"), ("time", "ke")),
             "steps": math.ceil(p.max_settle_s / p.dt), "min_steps": math.ceil(fall / p.dt),
             "check_every": max(1, round(0.01 / p.dt)),
             "ke_settled": p.settle_ke_ratio * m * GRAVITY * d * len(grains),
@@ -237,6 +236,7 @@ def stage_context(p: LayerParams, bed: pd.DataFrame, load_ids: list[int], fit_id
     v = GRAVITY * (duration_s + p.max_relax_s + approach_s) + f_max / m_all * duration_s
     m = float(disk_mass(d / 2, p))
     return {**_common(p, bed, lz), "case": "point_load", "theta_deg": theta_deg,
+            **contract.words("layer_2d", ("series",), SERIES),
             "relax_steps": math.ceil(p.max_relax_s / p.dt),
             "relax_min_steps": math.ceil(p.relax_s / p.dt), "relax_check_every": sample,
             "ke_relaxed": p.relax_ke_ratio * m * GRAVITY * d * len(bed),
@@ -283,22 +283,9 @@ def contract_series(series: pd.DataFrame) -> pd.DataFrame:
                      f"{list(SERIES)}")
 
 
-def _bed_key(p: LayerParams, engine: str, version: str) -> str:
-    blob = json.dumps({"scene": "point_bed", "engine": engine, "version": version,
-                       **{n: getattr(p, n) for n in BED_FIELDS}}, sort_keys=True)
-    return hashlib.sha256(blob.encode()).hexdigest()[:20]
-
-
-def prepare_layer(engine: Engine, p: LayerParams, outdir: Path, timeout_s: float,
-                  nprocs: int = 1) -> SceneResult:
-    """Pour and settle the 2D layer (or reuse it from <cache>/beds/point-<key>.csv)."""
-    found = engine.find()
-    version = found.version if found else ""
-    path = cache_dir() / "beds" / f"point-{_bed_key(p, engine.name, version)}.csv"
-    if found and path.exists():
-        run = RunResult(engine.name, version, "point_bed", RunStatus.OK,
-                        "reused prepared layer", str(path))
-        return SceneResult("point_bed", run, {"reused": True}, {"bed": pd.read_csv(path)})
+def _make_layer(engine: Engine, p: LayerParams, outdir: Path, timeout_s: float, nprocs: int
+                ) -> SceneResult:
+    """Pour and settle the 2D layer: the engine run of a layer not prepared yet."""
     grains = initial_disks(p)
     run, tables = run_case(engine, "point_bed", bed_context(p, grains), outdir / "bed",
                            timeout_s, nprocs, params=dataclasses.asdict(p),
@@ -307,8 +294,18 @@ def prepare_layer(engine: Engine, p: LayerParams, outdir: Path, timeout_s: float
         return SceneResult("point_bed", run)
     bed = tables["grains"].assign(y=0.0, frozen=False)[["id", "x", "y", "z", "radius",
                                                         "frozen"]]
-    publish_csv(bed, path)
-    return SceneResult("point_bed", run, {"reused": False}, {"bed": bed, **tables})
+    return SceneResult("point_bed", run, {}, {"bed": bed, **tables})
+
+
+# <cache>/beds/point-<key>.csv
+STAGE = Stage("point_bed", "layer", BED_FIELDS, _make_layer, lambda p, bed: {},
+              prefix="point-", salt=(("scene", "point_bed"),))
+
+
+def prepare_layer(engine: Engine, p: LayerParams, outdir: Path, timeout_s: float,
+                  nprocs: int = 1) -> SceneResult:
+    """Pour and settle the 2D layer (or reuse it from the cache)."""
+    return prepare(STAGE, engine, p, outdir, timeout_s, nprocs)
 
 
 def layer_grains(p: LayerParams, bed: pd.DataFrame, n_loaded: int
@@ -357,7 +354,7 @@ def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
     run, tables = run_case(engine, "point_load", ctx, outdir / "load", timeout_s, nprocs,
                            params=dataclasses.asdict(p), inputs={"grains": bed})
     if not run.ok:
-        return SceneResult("point_load", run)
+        return SceneResult("point-load", run)
     series = contract_series(tables["series"])
     f_c = threshold(series, p.criterion_deg)
     rest = series[series.time < 0]
@@ -386,4 +383,18 @@ def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
                                                        else "stable"),
                "p_star_threshold": math.nan if failed else float(p.p_star_of(f_c))}
     series = series.assign(p_star=p.p_star_of(series.load.to_numpy()))
-    return SceneResult("point_load", run, summary, {"series": series, "bed": bed})
+    return SceneResult("point-load", run, summary, {"series": series, "bed": bed})
+
+
+def build_layer(p: LayerParams) -> tuple[dict[str, Any], dict[str, pd.DataFrame]]:
+    """What `render` writes for the 2D scenes: the pouring deck (a run settles, then loads
+    or tilts)."""
+    grains = initial_disks(p)
+    return bed_context(p, grains), {"grains": grains}
+
+
+SCENE = Scene("point-load", PointLoadParams,
+              "2D: an increasing vertical force on 6 surface disks of a tilted layer",
+              run_point_load, build_layer, deck="point_bed", series=SERIES,
+              outcomes=("destabilized", "stable", "bed_failed"), sweep=True,
+              theta_a="point-tilt", base=LayerParams, quantity=("p_star", "threshold P*"))

@@ -36,7 +36,9 @@ from granbench.params import param
 from granbench.pipeline import run_case
 from granbench.scenes.crossing import first_crossing
 from granbench.scenes.point_load import (
+    SERIES,
     LayerParams,
+    build_layer,
     contract_series,
     layer_grains,
     moved_before_start,
@@ -44,7 +46,7 @@ from granbench.scenes.point_load import (
     slope_change,
     stage_context,
 )
-from granbench.scenes.run import SceneResult
+from granbench.scenes.stage import Scene, SceneResult
 
 N_MARKED = 6  # point-load's default n_loaded: the same disks are left out of the slope fit
 
@@ -115,3 +117,9 @@ def run_point_tilt(engine: Engine, p: PointTiltParams, outdir: Path,
     series = series.assign(theta_deg=p.theta_start_deg
                            + p.rate_deg_s * series.time.clip(lower=0.0))
     return SceneResult("point-tilt", run, summary, {"series": series, "bed": bed})
+
+
+SCENE = Scene("point-tilt", PointTiltParams,
+              "2D: tilt a point-load layer until its surface slope moves (its theta_a)",
+              run_point_tilt, build_layer, deck="point_bed", series=(*SERIES, "theta_deg"),
+              outcomes=("avalanche", "no_avalanche", "bed_failed"))

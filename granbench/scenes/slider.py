@@ -35,19 +35,24 @@ is decided before its front comes round to where its back started.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from granbench import contact
+from granbench import contact, contract
+from granbench.engines.base import Engine
 from granbench.errors import InputError
 from granbench.params import param
-from granbench.scenes.bed import BedParams
+from granbench.pipeline import run_case
+from granbench.scenes.bed import BedParams, bed_for, initial_grains
 from granbench.scenes.grains import GRAVITY
 from granbench.scenes.rest import rest_keys
+from granbench.scenes.stage import Scene, SceneResult
 
 
 class PlateSize:
@@ -68,6 +73,10 @@ class PlateSize:
         """M = P* rho d Sigma (from P = M g / Sigma = P* rho g d)."""
         return self.p_star * self.density_kg_m3 * self.diameter_m * self.side_m**2
 
+
+# the series the slider deck writes: the plate centre [m] and velocity [m/s], the far
+# surface's largest displacement [m]
+SLIDER_SERIES = ("time", "x", "y", "z", "vx", "vy", "vz", "bed_disp")
 
 @dataclass(frozen=True)
 class SliderParams(BedParams, PlateSize):
@@ -226,7 +235,9 @@ def slider_context(p: SliderParams, bed: pd.DataFrame, surface_z: float) -> dict
     v_free = GRAVITY * p.max_time_s
     sample = max(1, round(0.005 / p.dt))
     return {
-        "case": "slider", **p.material_context(), "natoms": len(bed) + len(plate),
+        "case": "slider",
+        **contract.words("packed_bed", ("series",), SLIDER_SERIES, plate=True),
+        **p.material_context(), "natoms": len(bed) + len(plate),
         "n_grains": len(bed), "lateral": p.lateral, "lx": p.lx, "ly": p.ly, "lz": lz,
         "theta_deg": p.theta_deg, "slider_mass": p.mass_kg,
         "slider_friction": p.slider_friction, "slider_x0": x0, "slider_y0": y0,
@@ -302,3 +313,38 @@ def slider_outcome(series: pd.DataFrame, p: SliderParams, surface_z: float
             "distance_d": dist / p.diameter_m, "track_depth_m": max(0.0, surface_z - sole),
             "theta_deg": p.theta_deg, "p_star": p.p_star, "sigma_star": p.sigma_star,
             "delta_theta_deg": p.delta_theta_deg}
+
+
+def run_slider(engine: Engine, p: SliderParams, outdir: Path, timeout_s: float = 3600.0,
+               prepared: SceneResult | None = None, nprocs: int = 1) -> SceneResult:
+    """Prepared bed (glued when p.glued) -> plate deposited at theta -> slid, stopped,
+    undecided or bed_failed."""
+    prepared = bed_for(engine, p, outdir, timeout_s, nprocs, prepared)
+    if not prepared.run.ok:
+        return prepared
+    bed, surface = prepared.tables["bed"], prepared.summary["surface_height_m"]
+    if p.glued:
+        bed = bed.assign(frozen=True)
+    bed = mark_far_surface(p, bed, surface)
+    ctx = slider_context(p, bed, surface)
+    inputs = {"grains": bed, "slider": slider_spheres(p)}
+    run, tables = run_case(engine, "slider", ctx, outdir / "slider", timeout_s, nprocs,
+                           params=dataclasses.asdict(p), inputs=inputs)
+    if not run.ok:
+        return SceneResult("slider", run)
+    summary = slider_outcome(tables["series"], p, surface)
+    summary["bed_reused"] = prepared.summary["reused"]
+    return SceneResult("slider", run, summary, {"series": tables["series"]})
+
+
+def _build(p: SliderParams) -> tuple[dict[str, Any], dict[str, pd.DataFrame]]:
+    grains = initial_grains(p)
+    return (slider_context(p, grains, p.depth_d * p.diameter_m),
+            {"grains": grains, "slider": slider_spheres(p)})
+
+
+SCENE = Scene("slider", SliderParams,
+              "deposit a slider on a bed tilted at theta_a - Delta-theta", run_slider, _build,
+              series=SLIDER_SERIES,
+              outcomes=("slid", "stopped", "undecided", "bed_failed"), sweep=True,
+              theta_a="tilt", base=BedParams, quantity=("phi", "sliding probability"))

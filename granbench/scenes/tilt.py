@@ -10,20 +10,27 @@ turning gravity at once makes it creep by ~0.2 d, which would otherwise eat into
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from granbench import contact
+from granbench import contact, contract
+from granbench.engines.base import Engine
 from granbench.errors import InputError
 from granbench.params import param
-from granbench.scenes.bed import BedParams
+from granbench.pipeline import run_case
+from granbench.scenes.bed import BedParams, bed_for, initial_grains
 from granbench.scenes.crossing import first_crossing
 from granbench.scenes.grains import GRAVITY
 from granbench.scenes.rest import rest_keys
+from granbench.scenes.stage import Scene, SceneResult
 
+# the series the tilt deck writes: time [s], gravity angle [deg], KE [J], surface disp [m]
+TILT_SERIES = ("time", "theta_deg", "ke", "surface_disp")
 
 @dataclass(frozen=True)
 class TiltParams(BedParams):
@@ -62,7 +69,8 @@ def tilt_context(p: TiltParams, bed: pd.DataFrame) -> dict[str, Any]:
     sample = max(1, round(p.sample_every_deg / p.rate_deg_s / p.dt))
     walls = p.lateral == "walls"
     return {
-        "case": "tilt", **p.material_context(), "natoms": len(bed), "lateral": p.lateral,
+        "case": "tilt", **contract.words("packed_bed", ("series",), TILT_SERIES),
+        **p.material_context(), "natoms": len(bed), "lateral": p.lateral,
         "lx": p.lx, "ly": p.ly, "lz": lz,
         "box_lo": [-d if walls else -1e9, -d if walls else -1e9, -d],
         "box_hi": [p.lx + d if walls else 1e9, p.ly + d if walls else 1e9, lz + 50 * d],
@@ -82,3 +90,34 @@ def avalanche_angle(series: pd.DataFrame, threshold: float) -> float:
     interpolated between samples; NaN when it never does."""
     s = series.sort_values("time")
     return first_crossing(s.surface_disp.to_numpy(), s.theta_deg.to_numpy(), threshold)
+
+
+def run_tilt(engine: Engine, p: TiltParams, outdir: Path, timeout_s: float = 3600.0,
+             prepared: SceneResult | None = None, nprocs: int = 1) -> SceneResult:
+    """Prepared bed -> tilted at rate_deg_s until its surface moves -> theta_a."""
+    prepared = bed_for(engine, p, outdir, timeout_s, nprocs, prepared)
+    if not prepared.run.ok:
+        return prepared
+    surface = prepared.summary["surface_height_m"]
+    grains = mark_surface(prepared.tables["bed"], surface, p.diameter_m)
+    ctx = tilt_context(p, grains)
+    run, tables = run_case(engine, "tilt", ctx, outdir / "tilt", timeout_s, nprocs,
+                           params=dataclasses.asdict(p), inputs={"grains": grains})
+    if not run.ok:
+        return SceneResult("tilt", run)
+    series = tables["series"]
+    summary = {"theta_a_deg": avalanche_angle(series, ctx["avalanche_disp"]),
+               "bed_reused": prepared.summary["reused"],
+               "packing_fraction": prepared.summary["packing_fraction"],
+               "n_grains": prepared.summary.get("n_grains")}
+    return SceneResult("tilt", run, summary, {"series": series})
+
+
+def _build(p: TiltParams) -> tuple[dict[str, Any], dict[str, pd.DataFrame]]:
+    # rendering alone starts from the poured (unsettled) cloud; a run uses a prepared bed
+    grains = mark_surface(initial_grains(p), p.depth_d * p.diameter_m, p.diameter_m)
+    return tilt_context(p, grains), {"grains": grains}
+
+
+SCENE = Scene("tilt", TiltParams, "tilt a prepared bed to its avalanche", run_tilt, _build,
+              series=TILT_SERIES)

@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from granbench.study import sampling
-from granbench.study.execute import Progress, Task, _run, _theta, point_task, tilt_task
 from granbench.study.pools import Pool
 from granbench.study.spec import Study
 from granbench.study.store import Store
+from granbench.study.tasks import Progress, Task, point_task, run_tasks, theta_of, tilt_task
 
 PROGRESS = "sampling.json"
 
@@ -58,7 +58,7 @@ class Outcomes:
             task = self.tilt(seed)
             if self._settled(task.id) is None:
                 return False, None
-            self.thetas[seed] = _theta(self.store, task, self.log)
+            self.thetas[seed] = theta_of(self.store, task, self.log)
         return True, self.thetas[seed]
 
     def task(self, point: sampling.PointKey, seed: int) -> Task | dict[str, Any] | None:
@@ -151,7 +151,7 @@ def run_adaptive(study: Study, engine: str, version: str, pool: Pool, store: Sto
             f"{len(todo)} runs") + f" ({plan.runs} of {design.max_runs} budget runs done)")
         progress = Progress(len(todo), quiet)
         before = len(outcomes.rerun)
-        _run(pool, todo, store, timeout_s, progress, log, study.nprocs)
+        run_tasks(pool, todo, store, timeout_s, progress, log, study.nprocs)
         progress.close()
         outcomes.rerun |= {t.id for t in todo if store.has(t.id)}
         if todo and all(not store.has(t.id) for t in todo) and len(outcomes.rerun) == before:

@@ -35,6 +35,7 @@ from pathlib import Path
 import pandas as pd
 
 from granbench.errors import InputError
+from granbench.scenes import registry
 from granbench.study import agreement, figures, power
 from granbench.study.analysis import wilson
 from granbench.study.spec import tilt_kind
@@ -42,10 +43,8 @@ from granbench.study.store import Store
 
 ALPHA = 0.05
 Z = 1.96
-# the quantity compared per scene: (column, label)
-QUANTITY = {"slider": ("phi", "sliding probability"),
-            "point-load": ("p_star", "threshold P*"), "point_load": ("p_star", "threshold P*"),
-            "drag": ("mu", "friction coefficient mu")}
+# the quantity compared per scene: (column, label), from the scenes' registry
+QUANTITY = {s.name: s.quantity for s in registry.SCENES.values() if s.quantity}
 
 
 @dataclass(frozen=True)
@@ -85,7 +84,7 @@ def main_kind(store: Store) -> str:
     if spec.exists():
         return str(json.loads(spec.read_text())["scene"])
     kinds = pd.Series([r["kind"] for r in store.records()
-                       if r["kind"] not in ("tilt", "point-tilt")])
+                       if r["kind"] in registry.swept()])
     if not len(kinds):
         raise ValueError(f"{store.root}: no runs to compare")
     return str(kinds.value_counts().index[0])

@@ -9,6 +9,7 @@ import base64
 import html
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -198,6 +199,15 @@ def drag_section(runs: pd.DataFrame, out: Path, title: str) -> str:
             f"deviation and 95 % t interval over packings)</h2>" + _table(curve))
 
 
+# the report section of each scene a study sweeps (granbench.scenes.registry.swept()):
+# (spec, runs, point keys, theta_a, report dir, title, ant_axis) -> HTML
+SECTIONS: dict[str, Callable[..., str]] = {
+    "slider": slider_section,
+    "point-load": lambda spec, runs, keys, theta_a, out, title, ant: point_load_section(
+        runs, out, title),
+    "drag": lambda spec, runs, keys, theta_a, out, title, ant: drag_section(runs, out, title)}
+
+
 def write_report(root: Path, ant_axis: bool = True) -> Path:
     """root/report/: index.html and the scene's PNG and CSV files."""
     root = Path(root)
@@ -219,14 +229,9 @@ def write_report(root: Path, ant_axis: bool = True) -> Path:
                 "packings per point" if spec.get("sampling") else f"{spec['repeats']} packings")
     title = f"{spec['name']}: {kind} on {', '.join(engines)}, {packings}"
     theta_a = theta_a_of(spec, tilts)
-    if kind == "slider":
-        body = slider_section(spec, runs, keys, theta_a, out, title, ant_axis)
-    elif kind in ("point-load", "point_load"):
-        body = point_load_section(runs, out, title)
-    elif kind == "drag":
-        body = drag_section(runs, out, title)
-    else:
-        body = "<h2>Runs</h2>" + _table(runs.drop(columns=["id"]))
+    section = SECTIONS.get(kind)
+    body = (section(spec, runs, keys, theta_a, out, title, ant_axis) if section else
+            "<h2>Runs</h2>" + _table(runs.drop(columns=["id"])))
     theta = ""
     if len(tilts):
         for engine, g in tilts.groupby("engine", sort=True):

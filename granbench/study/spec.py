@@ -43,10 +43,8 @@ from granbench import catalog
 from granbench.engines import ENGINES, get_engine
 from granbench.errors import InputError
 from granbench.params import fields_of, with_overrides
+from granbench.scenes import registry
 from granbench.scenes.bed import BedParams
-from granbench.scenes.point_load import LayerParams
-from granbench.scenes.point_tilt import PointTiltParams
-from granbench.scenes.tilt import TiltParams
 from granbench.study import checks
 from granbench.study.sampling import Design
 
@@ -55,22 +53,20 @@ STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out",
               "step", "resolution", "bracket_repeats", "edge_resolution", "bed_fail_runs"}
 ADAPTIVE_KEYS = ("levels", "confidence", "first_repeats", "max_runs", "refine", "step",
                  "resolution", "bracket_repeats", "edge_resolution")
-# scenes whose runs can end bed_failed (the bed moved by itself): study.bed_fail_runs
-BED_FAIL_SCENES = ("slider", "point-load")
-SWEEPABLE_SCENES = ("slider", "point-load", "drag")
-# how each scene gets its avalanche angle: measured by the tilt scene on the run's own 3D bed
-# ("tilt": the tilt scene, or point-tilt for the 2D layer), or a number; drag is horizontal
-THETA_A = {"slider": ("tilt", "number"), "point-load": ("tilt", "number"), "drag": ()}
-# the scene that measures a packing's theta_a ("tilt"), its parameters and the fields it
-# takes from the study's scene (the bed, or the 2D layer)
-TILTS: dict[str, tuple[str, type, type]] = {
-    "slider": ("tilt", TiltParams, BedParams),
-    "point-load": ("point-tilt", PointTiltParams, LayerParams)}
+SWEEPABLE_SCENES = registry.swept()
 
 
 def tilt_kind(scene: str) -> str:
     """The record kind of the runs that measure theta_a for `scene` (tilt, point-tilt)."""
-    return TILTS.get(scene, ("tilt",))[0]
+    measured = registry.theta_a_scene(scene) if scene in registry.SCENES else None
+    return measured.name if measured else "tilt"
+
+
+def tilt_types(scene: str) -> tuple[type, type]:
+    """(parameters of the scene measuring theta_a for `scene`, the prepared-state fields the
+    two share)."""
+    measured = registry.theta_a_scene(scene) or registry.scene("tilt")
+    return measured.params_type, registry.scene(scene).base or BedParams
 
 
 @dataclass(frozen=True)
@@ -127,7 +123,7 @@ def _err(path: Path, key: str, message: str) -> InputError:
 
 
 def _theta_a(path: Path, scene: str, head: dict[str, Any]) -> str | float | None:
-    allowed = THETA_A[scene]
+    allowed = ("tilt", "number") if registry.scene(scene).theta_a else ()
     if not allowed:
         if "theta_a" in head:
             raise _err(path, "study.theta_a", f"scene {scene} runs on a horizontal bed: "
@@ -262,9 +258,10 @@ def _design(path: Path, head: dict[str, Any], scene: str, grid: dict[str, list[A
 
 
 def _bed_fail_runs(path: Path, head: dict[str, Any], scene: str, repeats: int) -> int:
-    if "bed_fail_runs" in head and scene not in BED_FAIL_SCENES:
+    if "bed_fail_runs" in head and not registry.can_fail_bed(scene):
         raise _err(path, "study.bed_fail_runs", f"scene {scene} has no bed_failed outcome; "
-                   "allowed with " + ", ".join(BED_FAIL_SCENES))
+                   "allowed with " + ", ".join(s for s in SWEEPABLE_SCENES
+                                               if registry.can_fail_bed(s)))
     return _int(path, "bed_fail_runs", head.get("bed_fail_runs", 0), 0, repeats,
                 " (at most study.repeats)")
 
@@ -293,7 +290,7 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
         raise _err(path, "study.repeats", f"expected an integer in [1, 10000], got {repeats!r}")
     theta_a = _theta_a(path, scene, head)
     fixed, grid, tilt = doc.get("fixed", {}), doc.get("grid", {}), doc.get("tilt", {})
-    _, tilt_type, base_type = TILTS.get(scene, TILTS["slider"])
+    tilt_type, base_type = tilt_types(scene)
     bed_names = set(fields_of(base_type))
     for key in tilt:
         if key not in fields_of(tilt_type) or key in bed_names:

@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from granbench import contact
+from granbench import contact, contract
 from granbench.errors import InputError
 from granbench.params import param
 
@@ -123,7 +123,8 @@ def impact_context(p: ImpactParams) -> dict[str, Any]:
     ke0 = 0.5 * m * (p.speed_m_s**2 + p.tangential_speed_m_s**2) * n
     span = 10 * r + (p.speed_m_s + p.tangential_speed_m_s) * t_end * 2
     return {
-        "case": "impact", "geometry": p.geometry, "model": p.model, "natoms": n,
+        "case": "impact", **contract.words("free", ("particles",)), "geometry": p.geometry,
+        "model": p.model, "natoms": n,
         "radius": r, "density": p.density_kg_m3, "young": p.young_pa, "poisson": p.poisson,
         "restitution": p.restitution, "friction": p.friction, "rolling_friction": 0.0,
         "damping_ratio": contact.damping_ratio(p.model, p.restitution),
@@ -154,7 +155,8 @@ def incline_context(p: InclineParams) -> dict[str, Any]:
     run = 0.5 * GRAVITY * p.duration_s**2 + 10 * r
     v_max = GRAVITY * p.duration_s
     return {
-        "case": "incline", "body": p.body, "model": p.model, "natoms": n,
+        "case": "incline", **contract.words("free", ("particles",)), "body": p.body,
+        "model": p.model, "natoms": n,
         "radius": r, "density": rho, "young": p.young_pa, "poisson": p.poisson,
         "restitution": p.restitution, "friction": p.friction,
         "damping_ratio": contact.damping_ratio(p.model, p.restitution),

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from granbench import contact
+from granbench import contact, contract
 from granbench.params import param
 from granbench.verify.cases import GRAVITY, SEED
 
@@ -88,7 +88,8 @@ def gas_context(p: GasParams, grains: pd.DataFrame) -> dict[str, Any]:
                                v_fast)["contact_time"]
     lbox = gas_box(p)
     ke0 = 0.5 * m * float((grains[["vx", "vy", "vz"]] ** 2).to_numpy().sum())
-    return {"case": "gas", **_common(p.radius_m, p.young_pa, p.poisson, p.density_kg_m3, 1.0),
+    return {"case": "gas", **contract.words("periodic_cube", ("particles",)),
+            **_common(p.radius_m, p.young_pa, p.poisson, p.density_kg_m3, 1.0),
             "natoms": len(grains), "lbox": lbox, "gravity": 0.0, "theta_deg": 0.0,
             "dt": p.timestep_fraction * t_c, "steps": p.steps,
             "dump_every": max(1, p.steps // 100), "check_every": max(1, p.steps // 20),
@@ -102,8 +103,8 @@ def column_context(p: ColumnParams) -> dict[str, Any]:
     steps = math.ceil(p.duration_s / dt)
     m = contact.sphere_mass(p.radius_m, p.density_kg_m3)
     h = 2 * p.radius_m * p.n_spheres
-    return {"case": "column", **_common(p.radius_m, p.young_pa, p.poisson, p.density_kg_m3,
-                                        p.restitution),
+    return {"case": "column", **contract.words("free", ("particles",)),
+            **_common(p.radius_m, p.young_pa, p.poisson, p.density_kg_m3, p.restitution),
             "natoms": p.n_spheres, "gravity": GRAVITY, "theta_deg": 0.0, "dt": dt,
             "steps": steps, "dump_every": max(1, steps // 100),
             "check_every": max(1, steps // 20),
