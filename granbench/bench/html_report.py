@@ -21,6 +21,7 @@ from typing import Any
 
 import pandas as pd
 
+from granbench import html_page
 from granbench.bench import report_figures as figs
 from granbench.bench import report_tables as tabs
 from granbench.bench.accuracy import WALL_TIE
@@ -49,10 +50,6 @@ EXTRA_SCENES = {"scenes_quick.json": f"{SB} --quick",
 CSVS = ("headline.csv", "stability_summary.csv", "accuracy_summary.csv",
         "scene_accuracy_summary.csv", "scene_times.csv", "overhead.csv")
 SCENE_FIGURE = "scene_accuracy_pareto.png"  # not scene_accuracy.png: that one is the bench's
-STYLE = """body{font-family:sans-serif;max-width:76em;margin:2em auto;padding:0 1em}
-table{border-collapse:collapse;margin:.4em 0 1em}td,th{border:1px solid #999;padding:2px 6px;
-font-size:88%}td.n{text-align:right}img{max-width:100%}.src{color:#444;font-size:90%}
-.missing{color:#a33}code{background:#f2f2f2}.wide{overflow-x:auto}"""
 KNOB_HEADERS = {"reference_value": "ref. value", "reference_sem": "ref. SE",
                 "cheapest_value": "cheapest", "cheapest_wall_s": "its wall [s]",
                 "default_wall_s": "default's wall [s]",
@@ -395,14 +392,11 @@ def build(results_dir: Path, out_dir: Path) -> list[Path]:
         top = "<p>No results to summarise yet.</p>"
     files = pd.DataFrame(p.sources, columns=["file", "configuration", "command"])
     toc = " &middot; ".join(f'<a href="#{a}">{esc(t)}</a>' for a, t, _ in sections)
-    page = (f'<!doctype html><html><head><meta charset="utf-8"><title>granbench benchmarks'
-            f"</title><style>{STYLE}</style></head><body><h1>granbench benchmarks</h1>"
-            f"<p>From {esc(_shown(results))} on "
+    body = (f"<p>From {esc(_shown(results))} on "
             f"{datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}. {toc}</p>{table(files)}"
             f'<h2 id="headline">1. Headline ratios</h2><p>Each row names its file; sections '
             f"below give the details and the commands.</p>{top}"
-            + "".join(f'<h2 id="{a}">{esc(t)}</h2>{b}' for a, t, b in sections)
-            + "</body></html>")
+            + "".join(f'<h2 id="{a}">{esc(t)}</h2>{b}' for a, t, b in sections))
     index = out / "index.html"
-    index.write_text(page)
+    index.write_text(html_page.page("granbench benchmarks", body))
     return [index, *p.written]

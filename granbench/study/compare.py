@@ -34,6 +34,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from granbench import html_page
 from granbench.errors import InputError
 from granbench.scenes import registry
 from granbench.study import agreement, figures, power
@@ -307,10 +308,5 @@ def write_compare(root: Path, c: Comparison | None = None) -> Path:
     png = figures.compare_figure(c.points, c.keys, c.value,
                                  f"{root.name}: {c.kind} on {engines}", out / "compare.png")
     title = f"{root.name}: engine comparison ({c.kind}; {engines})"
-    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>{html.escape(title)}
-</title><style>body{{font-family:sans-serif;max-width:70em;margin:2em auto}}
-table{{border-collapse:collapse}}td,th{{border:1px solid #999;padding:2px 6px}}
-img{{max-width:100%}}</style></head><body><h1>{html.escape(title)}</h1>
-{section(c, png)}</body></html>"""
-    (out / "index.html").write_text(page)
+    (out / "index.html").write_text(html_page.page(title, section(c, png)))
     return out / "index.html"

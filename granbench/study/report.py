@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from granbench import html_page
 from granbench.errors import InputError
 from granbench.scenes.slider import GLUED_BED_FRICTION, SliderParams
 from granbench.study import compare, figures, friction
@@ -34,9 +35,6 @@ from granbench.study.store import Store
 
 # kept importable under its old name
 diagram = figures.diagram
-STYLE = """body{font-family:sans-serif;max-width:64em;margin:2em auto}
-table{border-collapse:collapse}td,th{border:1px solid #999;padding:2px 6px}
-img{max-width:100%}"""
 
 
 def _img(png: Path, alt: str) -> str:
@@ -249,14 +247,13 @@ def write_report(root: Path, ant_axis: bool = True) -> Path:
         body += compare.section(c, png)
     failed = runs[runs.status != "ok"]
     cols = ["id", "engine", "status"] + [k for k in keys if k in runs]
-    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>{html.escape(title)}
-</title><style>{STYLE}</style></head><body><h1>{html.escape(spec['name'])}</h1>
-<p>{html.escape(title)}. Engines: {html.escape(engines_line(runs, tilts))}. Runs: {len(runs)}
+    body = f"""<p>{html.escape(title)}. Engines: {html.escape(engines_line(runs, tilts))}.
+Runs: {len(runs)}
 {html.escape(kind)} ({len(failed)} failed){f" + {len(tilts)} tilt" if len(tilts) else ""};
 engine time {runs.wall_s.sum() + (tilts.wall_s.sum() if len(tilts) else 0.0):.0f} s (sum of
 the runs' wall times).</p>{theta}
 {body}
 <h2>Failed runs</h2>{_table(failed[cols]) if len(failed) else "<p>none</p>"}
-<h2>Study</h2><pre>{html.escape(json.dumps(spec, indent=1))}</pre></body></html>"""
-    (out / "index.html").write_text(page)
+<h2>Study</h2><pre>{html.escape(json.dumps(spec, indent=1))}</pre>"""
+    (out / "index.html").write_text(html_page.page(title, body, spec["name"]))
     return out / "index.html"
