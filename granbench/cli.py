@@ -165,7 +165,7 @@ def cmd_render(args) -> int:
     entry = catalog.entry(args.case)
     context, inputs = entry.build(params)
     eng.write_inputs(_mkdir(args.out), inputs)
-    print(eng.render(entry.template, context, args.out))
+    print(eng.render(entry.template, context, args.out, inputs))
     return 0
 
 

@@ -33,7 +33,7 @@ def run_case(engine: Engine, case: str, context: dict[str, Any], rundir: Path,
         result.write(rundir / "run.json")
         return result, {}
     engine.write_inputs(rundir, inputs or {})
-    deck = engine.render(case, context, rundir)
+    deck = engine.render(case, context, rundir, inputs or {})
     outcome = engine.launch(found, deck, timeout_s, nprocs)
     status, message, log_tail = engine.classify(outcome)
     tables: dict[str, pd.DataFrame] = {}

@@ -64,8 +64,8 @@ class BrokenDeck(Liggghts):
     def __init__(self, line: str):
         self.line = line
 
-    def render(self, case: str, context: dict[str, Any], rundir: Path) -> Path:
-        deck = super().render(case, context, rundir)
+    def render(self, case: str, context: dict[str, Any], rundir: Path, inputs=None) -> Path:
+        deck = super().render(case, context, rundir, inputs)
         text = deck.read_text().replace('print           "GRANBENCH_STATUS ok"', self.line)
         deck.write_text(text + '\nprint "GRANBENCH_STATUS ok"\n')
         return deck

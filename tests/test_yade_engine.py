@@ -49,7 +49,7 @@ class ScriptYade(Yade):
     def __init__(self, source: str):
         self.source = source
 
-    def render(self, case: str, context: dict[str, Any], rundir: Path) -> Path:
+    def render(self, case: str, context: dict[str, Any], rundir: Path, inputs=None) -> Path:
         deck = rundir / self.descriptor.deck_name
         deck.write_text(self.source)
         return deck

@@ -53,7 +53,7 @@ def bed_run(engine: Engine, n: int, steps: int, rundir: Path) -> dict[str, Any]:
         return {"status": "engine_not_found", "message": engine.missing_message()}
     rundir.mkdir(parents=True, exist_ok=True)
     engine.write_inputs(rundir, {"grains": grains})
-    deck = engine.render("bed", ctx, rundir)
+    deck = engine.render("bed", ctx, rundir, {"grains": grains})
     prepare = getattr(engine, "prepare", None)  # e.g. YADE's yadeimport.py symlink
     if prepare is not None:
         prepare(rundir)

@@ -18,6 +18,7 @@ import shutil
 import subprocess
 import tomllib
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -114,8 +115,11 @@ class Engine(ABC):
     def template_name(self, case: str) -> str:
         return f"{self.name}/{case}{self.descriptor.template_ext}"
 
-    def render(self, case: str, context: dict[str, Any], rundir: Path) -> Path:
-        """Write the deck for `case` into rundir; returns its path."""
+    def render(self, case: str, context: dict[str, Any], rundir: Path,
+               inputs: Mapping[str, pd.DataFrame] | None = None) -> Path:
+        """Write the deck for `case` into rundir; returns its path. `inputs`: the tables
+        write_inputs just wrote, handed over so that an adapter that needs them (a data file
+        of its own, the plate's atoms) never reads them back."""
         ctx = dict(context)
         ctx.setdefault("engine", self.name)
         return write_deck(self.template_name(case), ctx, rundir / self.descriptor.deck_name)

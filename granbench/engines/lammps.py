@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +49,7 @@ from granbench.engines.liggghts import (
     _materials,
     grain_groups,
     plate_atoms,
-    read_table,
+    plate_table,
     with_grains,
     write_data_file,
 )
@@ -179,11 +180,12 @@ class Lammps(Liggghts):
         """The date line of `lmp -h` ('... Simulator - 29 Sep 2021 - Update 2')."""
         return parse_version(output_of_command([path, "-log", "none", "-nocite", "-h"]) or "")
 
-    def render(self, case: str, context: dict[str, Any], rundir: Path) -> Path:
+    def render(self, case: str, context: dict[str, Any], rundir: Path,
+               inputs: Mapping[str, pd.DataFrame] | None = None) -> Path:
         if case not in CASES or context["domain"] == "layer_2d":
             raise InputError("case", f"{case!r} has no LAMMPS deck; allowed with lammps: "
                              + ", ".join(CASES))
-        ctx, grains = with_grains(context, rundir)
+        ctx, grains = with_grains(context, inputs or {})
         ctx.update(derived(ctx, grains))
         if grains is not None:
             ctx.update(_lmp(grain_groups(grains)))
@@ -191,7 +193,7 @@ class Lammps(Liggghts):
             write_data_file(Path(rundir) / DATA_FILE, grains, ctx["density"],
                             ctx["lmp_dom_lo"], ctx["lmp_dom_hi"], ctx["lmp_ntypes"])
         if "slider_file" in ctx:
-            ctx.update(_lmp(plate_atoms(read_table(Path(rundir) / ctx["slider_file"]), ctx,
+            ctx.update(_lmp(plate_atoms(plate_table(inputs or {}), ctx,
                                         int(grains["id"].max()) if grains is not None else 0)))
         return Engine.render(self, case, ctx, rundir)
 

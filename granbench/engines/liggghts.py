@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -169,8 +170,9 @@ class Liggghts(Engine):
         # -log none: no log.liggghts in the cwd; it exits 1 after the help text
         return parse_version(output_of_command([path, "-log", "none", "-h"]) or "")
 
-    def render(self, case: str, context: dict[str, Any], rundir: Path) -> Path:
-        ctx, grains = with_grains(context, rundir)
+    def render(self, case: str, context: dict[str, Any], rundir: Path,
+               inputs: Mapping[str, pd.DataFrame] | None = None) -> Path:
+        ctx, grains = with_grains(context, inputs or {})
         density = ctx.get("density")
         if ctx.get("dimension") == 2:
             ctx.update(planar(ctx))
@@ -183,7 +185,7 @@ class Liggghts(Engine):
             write_data_file(Path(rundir) / DATA_FILE, grains, density,
                             ctx["lig_dom_lo"], ctx["lig_dom_hi"], ctx["lig_ntypes"])
         if "slider_file" in ctx:
-            ctx.update(plate_atoms(read_table(Path(rundir) / ctx["slider_file"]), ctx,
+            ctx.update(plate_atoms(plate_table(inputs or {}), ctx,
                                    int(grains["id"].max()) if grains is not None else 0))
         return super().render(case, ctx, rundir)
 
@@ -251,27 +253,27 @@ DATA_FILE = "grains.data"
 _IDS_PER_LINE = 40  # `group NAME id ...` adds to a group: long id lists go on several lines
 
 
-def with_grains(context: dict[str, Any], rundir: Path
+def with_grains(context: dict[str, Any], inputs: Mapping[str, pd.DataFrame]
                 ) -> tuple[dict[str, Any], pd.DataFrame | None]:
-    """A copy of the context naming the case's grain table (when it has one) and the table,
-    with the mean radius as `radius` unless the context sets it. Column contexts do not name
-    their table (yet): the base write_inputs default is grains.txt, so a table of that name in
-    the run directory is the case's grains."""
+    """A copy of the context naming the case's grain table (when it has one: inputs["grains"],
+    written by write_inputs as grains.txt) and the table, with the mean radius as `radius`
+    unless the context sets it."""
     ctx = dict(context)
-    if "grains_file" not in ctx and (Path(rundir) / "grains.txt").exists():
-        ctx["grains_file"] = "grains.txt"
-    if "grains_file" not in ctx:
+    grains = inputs.get("grains")
+    if grains is None:
+        if "grains_file" in ctx:
+            raise InputError("grains", "the context names a grain table but none was given")
         return ctx, None
-    grains = read_table(Path(rundir) / ctx["grains_file"])
+    ctx.setdefault("grains_file", "grains.txt")
     ctx.setdefault("radius", float(grains["radius"].mean()))
     return ctx, grains
 
 
-def read_table(path: Path) -> pd.DataFrame:
-    """A table written by granbench.engines.base.write_table (`# col col ...` header)."""
-    with open(path) as fh:
-        names = fh.readline().lstrip("#").split()
-    return pd.read_csv(path, sep=r"\s+", comment="#", header=None, names=names)
+def plate_table(inputs: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
+    """The slider plate's spheres (inputs["slider"]), which a slider or drag context names."""
+    if "slider" not in inputs:
+        raise InputError("slider", "the context names a slider table but none was given")
+    return inputs["slider"]
 
 
 def grain_groups(grains: pd.DataFrame) -> dict[str, Any]:

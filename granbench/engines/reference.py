@@ -13,7 +13,7 @@ import json
 import math
 import os
 import sys
-from functools import cached_property
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -47,19 +47,11 @@ class Reference(Engine):
     def version_of(self, path: str) -> str:
         return granbench.__version__
 
-    def write_inputs(self, rundir: Path, inputs: dict[str, pd.DataFrame]) -> None:
-        super().write_inputs(rundir, inputs)  # <name>.txt, read by column name
-        self._written[Path(rundir).resolve()] = set(inputs)
-
-    @cached_property
-    def _written(self) -> dict[Path, set[str]]:
-        return {}
-
-    def render(self, case: str, context: dict[str, Any], rundir: Path) -> Path:
+    def render(self, case: str, context: dict[str, Any], rundir: Path,
+               inputs: Mapping[str, pd.DataFrame] | None = None) -> Path:
         ctx = {k: _json_safe(v, k) for k, v in context.items()}
-        # the column context does not name its grains table: point the deck at the file
-        # this adapter just wrote (base.write_inputs: grains.txt)
-        if "grains" in self._written.pop(Path(rundir).resolve(), set()):
+        # the deck reads the grains from the file base.write_inputs wrote (grains.txt)
+        if "grains" in (inputs or {}):
             ctx.setdefault("grains_file", "grains.txt")
         ctx.setdefault("case", case)
         ctx.setdefault("engine", self.name)
