@@ -60,6 +60,7 @@ from granbench.scenes.grains import GRAVITY
 from granbench.scenes.slider import (
     PlateSize,
     SliderParams,
+    plate_inputs,
     plate_start,
     slider_spheres,
     sole_count,
@@ -284,9 +285,8 @@ def run_drag(engine: Engine, p: DragParams, outdir: Path, timeout_s: float = 360
         return prepared
     bed, surface = prepared.tables["bed"], prepared.summary["surface_height_m"]
     ctx = drag_context(p, bed, surface)
-    inputs = {"grains": bed, "slider": slider_spheres(p)}
     run, tables = run_case(engine, "drag", ctx, outdir / "drag", timeout_s, nprocs,
-                           params=dataclasses.asdict(p), inputs=inputs)
+                           params=dataclasses.asdict(p), inputs=plate_inputs(p, bed))
     if not run.ok:
         return SceneResult("drag", run)
     series = drag_series(tables)
@@ -297,8 +297,7 @@ def run_drag(engine: Engine, p: DragParams, outdir: Path, timeout_s: float = 360
 
 def _build(p: DragParams) -> tuple[dict[str, Any], dict[str, pd.DataFrame]]:
     grains = initial_grains(p)
-    return (drag_context(p, grains, p.depth_d * p.diameter_m),
-            {"grains": grains, "slider": slider_spheres(p)})
+    return drag_context(p, grains, p.depth_d * p.diameter_m), plate_inputs(p, grains)
 
 
 SCENE = Scene("drag", DragParams,

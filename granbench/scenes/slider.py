@@ -327,9 +327,8 @@ def run_slider(engine: Engine, p: SliderParams, outdir: Path, timeout_s: float =
         bed = bed.assign(frozen=True)
     bed = mark_far_surface(p, bed, surface)
     ctx = slider_context(p, bed, surface)
-    inputs = {"grains": bed, "slider": slider_spheres(p)}
     run, tables = run_case(engine, "slider", ctx, outdir / "slider", timeout_s, nprocs,
-                           params=dataclasses.asdict(p), inputs=inputs)
+                           params=dataclasses.asdict(p), inputs=plate_inputs(p, bed))
     if not run.ok:
         return SceneResult("slider", run)
     summary = slider_outcome(tables["series"], p, surface)
@@ -337,10 +336,14 @@ def run_slider(engine: Engine, p: SliderParams, outdir: Path, timeout_s: float =
     return SceneResult("slider", run, summary, {"series": tables["series"]})
 
 
+def plate_inputs(p: SliderParams, grains: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """The tables a slider or drag deck reads: the bed's grains and the plate's spheres."""
+    return {"grains": grains, "slider": slider_spheres(p)}
+
+
 def _build(p: SliderParams) -> tuple[dict[str, Any], dict[str, pd.DataFrame]]:
     grains = initial_grains(p)
-    return (slider_context(p, grains, p.depth_d * p.diameter_m),
-            {"grains": grains, "slider": slider_spheres(p)})
+    return slider_context(p, grains, p.depth_d * p.diameter_m), plate_inputs(p, grains)
 
 
 SCENE = Scene("slider", SliderParams,
