@@ -164,8 +164,10 @@ def cmd_render(args) -> int:
     eng = get_engine(args.engine)
     entry = catalog.entry(args.case)
     context, inputs = entry.build(params)
+    from granbench.pipeline import render_deck
+
     eng.write_inputs(_mkdir(args.out), inputs)
-    print(eng.render(entry.template, context, args.out, inputs))
+    print(render_deck(eng, entry.template, context, args.out, inputs))
     return 0
 
 

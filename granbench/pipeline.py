@@ -7,14 +7,23 @@ is recorded in rundir/run.json next to the deck, stdout, stderr and the engine's
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
+from granbench import decks
 from granbench.engines.base import Engine
 from granbench.errors import GranbenchError
 from granbench.runner import RunResult, RunStatus, tail
+
+
+def render_deck(engine: Engine, case: str, context: Mapping[str, Any], rundir: Path,
+                inputs: Mapping[str, pd.DataFrame]) -> Path:
+    """The context checked against its deck family (granbench.decks: one line naming the
+    key when it does not fit), then rendered by the engine; returns the deck's path."""
+    return engine.render(case, decks.deck(case, context).as_context(), rundir, inputs)
 
 
 def run_case(engine: Engine, case: str, context: dict[str, Any], rundir: Path,
@@ -33,7 +42,7 @@ def run_case(engine: Engine, case: str, context: dict[str, Any], rundir: Path,
         result.write(rundir / "run.json")
         return result, {}
     engine.write_inputs(rundir, inputs or {})
-    deck = engine.render(case, context, rundir, inputs or {})
+    deck = render_deck(engine, case, context, rundir, inputs or {})
     outcome = engine.launch(found, deck, timeout_s, nprocs)
     status, message, log_tail = engine.classify(outcome)
     tables: dict[str, pd.DataFrame] = {}

@@ -53,6 +53,8 @@ def incline_context(**overrides: Any) -> dict[str, Any]:
                          dt=5e-6, steps=8000, dump_every=200, check_every=1000, gravity=9.81,
                          theta_deg=30.0, body="sphere", ke_max=1e-3,
                          box_lo=[-0.5, -0.5, -r], box_hi=[0.5, 0.5, 0.5])
+    for impact_only in ("geometry", "gap", "speed", "tangential_speed"):
+        del ctx[impact_only]
     ctx.update(overrides)
     ctx["damping_ratio"] = contact.damping_ratio(ctx["model"], ctx["restitution"])
     return ctx

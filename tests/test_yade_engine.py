@@ -15,6 +15,7 @@ from typing import Any
 
 import pytest
 
+from granbench import contact, contract
 from granbench.engines.yade import ENGINE, Yade
 from granbench.parse.yade_output import COLUMNS
 from granbench.pipeline import run_case
@@ -38,8 +39,10 @@ def impact_context(**overrides: Any) -> dict[str, Any]:
         dt=dt, steps=250, dump_every=50, check_every=10, seed=10007, model="hertz", radius=R,
         density=RHO, young=E, poisson=NU, restitution=1.0, friction=0.3, rolling_friction=0.0,
         wall_young=E, wall_poisson=NU, hooke_kn=1e8, hooke_kn_wall=1e8, char_velocity=V,
-        gravity=0.0, theta_deg=0.0, geometry="pair", gap=1e-6, speed=V, tangential_speed=0.0)
+        gravity=0.0, theta_deg=0.0, geometry="pair", gap=1e-6, speed=V, tangential_speed=0.0,
+        **contract.words("free", ("particles",)))
     ctx.update(overrides)
+    ctx.setdefault("damping_ratio", contact.damping_ratio(ctx["model"], ctx["restitution"]))
     return ctx
 
 
@@ -169,7 +172,7 @@ def test_yade_run_opens_no_listening_socket(tmp_path: Path) -> None:
 # --- failures ---------------------------------------------------------------------------------
 def test_script_error_is_deck_error_with_the_error_line(tmp_path: Path) -> None:
     engine = ScriptYade("from yadeimport import *\nO.dt = 1e-6\nundefined_name_xyz + 1\n")
-    result, tables = run_case(engine, "impact", {}, tmp_path)
+    result, tables = run_case(engine, "impact", impact_context(), tmp_path)
     assert result.status is RunStatus.DECK_ERROR
     assert result.message.startswith("NameError")
     assert "undefined_name_xyz" in result.message
@@ -178,7 +181,7 @@ def test_script_error_is_deck_error_with_the_error_line(tmp_path: Path) -> None:
 
 def test_yade_attribute_error_is_deck_error(tmp_path: Path) -> None:
     engine = ScriptYade("from yadeimport import *\nFrictMat(youngg=1.0)\n")
-    result, _ = run_case(engine, "impact", {}, tmp_path)
+    result, _ = run_case(engine, "impact", impact_context(), tmp_path)
     assert result.status is RunStatus.DECK_ERROR
     assert "youngg" in result.message
 
@@ -186,7 +189,7 @@ def test_yade_attribute_error_is_deck_error(tmp_path: Path) -> None:
 def test_signal_is_engine_crash(tmp_path: Path) -> None:
     engine = ScriptYade("import os, signal\nfrom yadeimport import *\n"
                         "os.kill(os.getpid(), signal.SIGSEGV)\n")
-    result, _ = run_case(engine, "impact", {}, tmp_path)
+    result, _ = run_case(engine, "impact", impact_context(), tmp_path)
     assert result.status is RunStatus.ENGINE_CRASH
     assert "SIGSEGV" in result.message
 

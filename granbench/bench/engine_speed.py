@@ -30,6 +30,7 @@ from typing import Any
 from granbench.bench.memory import box_for
 from granbench.engines import ENGINES, get_engine
 from granbench.engines.base import Engine
+from granbench.pipeline import render_deck
 from granbench.scenes import bed as bed_scene
 from granbench.scenes import packing
 
@@ -53,7 +54,7 @@ def bed_run(engine: Engine, n: int, steps: int, rundir: Path) -> dict[str, Any]:
         return {"status": "engine_not_found", "message": engine.missing_message()}
     rundir.mkdir(parents=True, exist_ok=True)
     engine.write_inputs(rundir, {"grains": grains})
-    deck = engine.render("bed", ctx, rundir, {"grains": grains})
+    deck = render_deck(engine, "bed", ctx, rundir, {"grains": grains})
     prepare = getattr(engine, "prepare", None)  # e.g. YADE's yadeimport.py symlink
     if prepare is not None:
         prepare(rundir)

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from granbench.engines.base import Engine
+from granbench.pipeline import render_deck
 from granbench.runner import ProcessOutcome
 from granbench.scenes import bed as bed_scene
 from granbench.scenes import packing
@@ -46,7 +47,7 @@ def peak_rss(engine: Engine, n: int, rundir: Path, steps: int = 50,
         return {"engine": engine.name, "n_grains": n, "status": "engine_not_found"}
     rundir.mkdir(parents=True, exist_ok=True)
     engine.write_inputs(rundir, {"grains": grains})
-    deck = engine.render("bed", ctx, rundir, {"grains": grains})
+    deck = render_deck(engine, "bed", ctx, rundir, {"grains": grains})
     prepare = getattr(engine, "prepare", None)  # e.g. YADE's yadeimport.py symlink
     if prepare is not None:
         prepare(rundir)

@@ -21,6 +21,7 @@ from typing import Any
 
 from granbench.bench import probes
 from granbench.engines.base import Engine
+from granbench.pipeline import render_deck
 from granbench.runner import RunResult
 from granbench.study.store import Store
 
@@ -42,7 +43,7 @@ def one_run(engine: Engine, probe: probes.Probe, rundir: Path) -> dict[str, floa
     assert found is not None
     t0 = time.perf_counter()
     engine.write_inputs(rundir, probe.inputs)
-    deck = engine.render(probe.case, probe.context, rundir, probe.inputs)
+    deck = render_deck(engine, probe.case, probe.context, rundir, probe.inputs)
     t["render"] = time.perf_counter() - t0
     outcome, t["launch"] = _timed(engine.launch, found, deck, 600.0, 1)
     (status, message, log_tail), t["classify"] = _timed(engine.classify, outcome)
