@@ -80,6 +80,14 @@ def test_undecided_and_failed_beds_are_counted_apart_never_as_stopped(tmp_path):
     assert noisy["counts"]["undecided"] == 3 and noisy["counts"]["bed_failed"] == 3
     assert noisy["counts"]["n"] == plain["counts"]["n"]
     assert noisy["window"] == plain["window"]
+    # every record ran 1 s: 8 tilts and 80 slider runs (half slid, half stopped), then the 6
+    # extra runs by their own classes
+    k = noisy["cost"]
+    assert k["tilts"] == 8 and k["slider_runs"] == 86
+    assert k["engine_hours"] == pytest.approx(94 / 3600) and k["tilt_hours"] == 8 / 3600
+    assert k["hours_by_outcome"] == pytest.approx({"slid": 32 / 3600, "stopped": 48 / 3600,
+                                                   "undecided": 3 / 3600,
+                                                   "bed_failed": 3 / 3600})
     runs = pd.DataFrame([{"status": "ok", "p_star": 1.0, "outcome": o}
                          for o in ("slid", "undecided", "undecided", "bed_failed")])
     phi = sliding_probability(runs, ["p_star"]).iloc[0]

@@ -214,7 +214,22 @@ def from_study(root: Path) -> dict[str, Any]:
     if len(tilts):
         out["theta_a_spread_deg"] = float(ok.std(ddof=1)) if len(ok) > 1 else math.nan
         out["packings"] = int(len(ok))
+    out["cost"] = cost(runs, tilts)
     return out
+
+
+def cost(runs: pd.DataFrame, tilts: pd.DataFrame) -> dict[str, Any]:
+    """Engine-hours (sums of the runs' wall times, one core each) and where they went: the
+    tilts that measure theta_a, and the slider runs by outcome class."""
+    ok = runs[runs.status == "ok"]
+    outcome = ok.outcome if "outcome" in ok else pd.Series("", index=ok.index)
+    by = {str(k): float(v) / 3600 for k, v in ok.wall_s.groupby(outcome).sum().items()}
+    tilt_h = float(tilts.wall_s.sum()) / 3600 if len(tilts) else 0.0
+    failed_h = float(runs[runs.status != "ok"].wall_s.sum()) / 3600
+    return {"engine_hours": float(runs.wall_s.sum()) / 3600 + tilt_h, "tilt_hours": tilt_h,
+            "tilts": int(len(tilts)), "slider_runs": int(len(runs)),
+            "hours_by_outcome": by, "failed_hours": failed_h,
+            "median_run_s": float(runs.wall_s.median()) if len(runs) else math.nan}
 
 
 def lines(f: dict[str, Any]) -> list[str]:
@@ -258,4 +273,11 @@ def lines(f: dict[str, Any]) -> list[str]:
         out.append(f"Amontons-Coulomb (mu {a['mu_glued']:g}): slides for dtheta < "
                    f"{a['delta_theta_c_deg']:.2f} deg (paper {a['paper_delta_theta_c_deg']:.2f});"
                    f" beyond it {a['slid_beyond']} of {a['runs_beyond']} decided runs slid")
+    k = f.get("cost")
+    if k:
+        where = ", ".join(f"{o} {h:.2f}" for o, h in sorted(k["hours_by_outcome"].items()))
+        out.append(f"cost: {k['engine_hours']:.2f} engine-hours (one core per run): "
+                   f"{k['tilts']} tilts {k['tilt_hours']:.2f}; {k['slider_runs']} slider runs "
+                   f"(median {num(k['median_run_s'], '.0f')} s) by outcome: {where}"
+                   + (f"; failed {k['failed_hours']:.2f}" if k["failed_hours"] else ""))
     return out
