@@ -5,7 +5,6 @@ Marked `liggghts`; skipped when the binary is not installed.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import shutil
 from pathlib import Path
@@ -14,7 +13,6 @@ from typing import Any
 import pytest
 
 from granbench import contact, contract
-from granbench.engines.base import Found
 from granbench.engines.liggghts import ENGINE, Liggghts
 from granbench.errors import InputError
 from granbench.pipeline import run_case
@@ -109,40 +107,10 @@ def test_missing_file_is_deck_error(tmp_path: Path) -> None:
     assert result.status is RunStatus.DECK_ERROR and "ERROR" in result.message
 
 
-def test_huge_timestep_is_unstable(tmp_path: Path) -> None:
-    result, tables = run_case(ENGINE, "impact", impact_context(dt=T_C / 50.0 * 100), tmp_path)
-    assert result.status is RunStatus.UNSTABLE, result.message + "\n" + result.log_tail
-    assert tables == {}
-
-
 def test_huge_timestep_is_unstable_in_parallel(tmp_path: Path) -> None:
     result, _ = run_case(ENGINE, "impact", impact_context(dt=T_C / 50.0 * 100), tmp_path,
                          nprocs=2)
     assert result.status is RunStatus.UNSTABLE, result.message + "\n" + result.log_tail
-
-
-def test_timeout(tmp_path: Path) -> None:
-    ctx = impact_context(steps=50_000_000, dump_every=10_000_000, check_every=10_000_000)
-    result, _ = run_case(ENGINE, "impact", ctx, tmp_path, timeout_s=1.5)
-    assert result.status is RunStatus.TIMEOUT
-
-
-def test_missing_binary(tmp_path: Path) -> None:
-    engine = Liggghts()
-    engine.__dict__["descriptor"] = dataclasses.replace(ENGINE.descriptor,
-                                                        binary="liggghts-not-installed")
-    result, tables = run_case(engine, "impact", impact_context(), tmp_path)
-    assert result.status is RunStatus.ENGINE_NOT_FOUND and tables == {}
-    assert "liggghts-not-installed" in result.message and "apt-get" in result.message
-
-
-def test_signal_without_error_text_is_crash(tmp_path: Path) -> None:
-    class Segfault(Liggghts):
-        def command(self, found: Found, deck: Path, nprocs: int = 1) -> list[str]:
-            return ["sh", "-c", "echo starting; kill -SEGV $$"]
-
-    result, _ = run_case(Segfault(), "impact", impact_context(), tmp_path)
-    assert result.status is RunStatus.ENGINE_CRASH
 
 
 @pytest.mark.skipif(shutil.which("mpirun") is None, reason="mpirun missing")

@@ -52,11 +52,9 @@ def test_run_ok_and_table(tmp_path):
         contact.sphere_mass(R, RHO))
 
 
-def test_unstable_and_input_error_statuses(tmp_path):
+def test_a_time_step_past_its_limit_is_refused(tmp_path):
+    """(An unstable run is the engine contract's: tests/test_engine_contract.py.)"""
     dt_r = contact.rayleigh_time_step(R, RHO, E, NU)
-    bad = incline_ctx(dt=20 * dt_r, steps=20000, unsafe_skip_dt_check=True)
-    result, _ = run_case(ENGINE, "incline", bad, tmp_path / "u", timeout_s=120)
-    assert result.status is RunStatus.UNSTABLE, result.message
     refused = incline_ctx(dt=2 * dt_r)
     result, _ = run_case(ENGINE, "incline", refused, tmp_path / "r", timeout_s=120)
     assert result.status is RunStatus.DECK_ERROR

@@ -222,13 +222,6 @@ def test_column_settles_on_the_wall_at_the_hertz_overlaps(tmp_path: Path) -> Non
         physics.column_expected(p), rel=1e-3)
 
 
-def test_huge_timestep_is_unstable_never_ok(tmp_path: Path) -> None:
-    ctx = impact_context(dt=T_C, steps=200, dump_every=100, check_every=1)
-    result, tables = run_case(ENGINE, "impact", ctx, tmp_path)
-    assert result.status is RunStatus.UNSTABLE, result.message + "\n" + result.log_tail
-    assert tables == {}
-
-
 def test_hooke_huge_timestep_on_wall_is_unstable(tmp_path: Path) -> None:
     k = 1e8
     t_lin = math.pi * math.sqrt(MASS / k)
@@ -236,20 +229,6 @@ def test_hooke_huge_timestep_on_wall_is_unstable(tmp_path: Path) -> None:
                          restitution=0.9, dt=t_lin, steps=200, dump_every=100, check_every=1)
     result, _ = run_case(ENGINE, "impact", ctx, tmp_path)
     assert result.status is RunStatus.UNSTABLE, result.message
-
-
-def test_timeout(tmp_path: Path) -> None:
-    ctx = impact_context(steps=100_000_000, dump_every=100_000_000, check_every=100_000,
-                         box_lo=[-1e9, -1e9, -1e9], box_hi=[1e9, 1e9, 1e9])
-    result, _ = run_case(ENGINE, "impact", ctx, tmp_path, timeout_s=3.0)
-    assert result.status is RunStatus.TIMEOUT
-
-
-def test_missing_engine(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(Yade, "locate", lambda self: None)
-    result, tables = run_case(Yade(), "impact", impact_context(), tmp_path)
-    assert result.status is RunStatus.ENGINE_NOT_FOUND
-    assert "yade" in result.message and tables == {}
 
 
 def test_parallel_command_passes_threads_to_the_module() -> None:
