@@ -418,9 +418,13 @@ def cmd_export(args) -> int:
 
     from granbench.study.store import Store
 
+    from granbench.study.spec import tilt_kind
+
     store = Store(_study_dir(args.dir))
     spec = _study_json(args.dir)
-    tables = [store.table(kind).assign(kind=kind) for kind in (spec["scene"], "tilt")]
+    # the scene's runs and the runs that measured each packing's theta_a (tilt, point-tilt)
+    kinds = dict.fromkeys((spec["scene"], tilt_kind(spec["scene"])))
+    tables = [store.table(kind).assign(kind=kind) for kind in kinds]
     tables = [t for t in tables if len(t)]
     table = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame()
     try:

@@ -88,3 +88,23 @@ def test_committed_point_load_study_rebuilds_its_findings_and_threshold_table():
     pd.testing.assert_frame_equal(curve.reset_index(drop=True),
                                   committed[curve.columns].reset_index(drop=True),
                                   check_dtype=False)
+
+
+def test_exports_carry_the_quantity_the_outcome_and_the_layers(tmp_path):
+    """`granbench export`: one tidy row per run with the study's quantity and outcome class
+    as columns, and the runs that measured theta_a (the 2D layers' point-tilt runs) beside the
+    point-load runs."""
+    from granbench.cli import main
+
+    for study, quantity, kinds in (("point-load", "p_star_threshold", {"point-load",
+                                                                        "point-tilt"}),
+                                   ("drag", "mu", {"drag"})):
+        out = tmp_path / f"{study}.csv"
+        assert main(["export", str(ROOT / "data" / study), "--csv", str(out)]) == 0
+        table = pd.read_csv(out)
+        assert set(table.kind) == kinds and {quantity, "outcome"} <= set(table.columns)
+        runs = table[table.kind == study]
+        assert runs.outcome.notna().all() and runs[quantity].notna().any()
+    table = pd.read_csv(tmp_path / "point-load.csv")
+    layers = table[table.kind == "point-tilt"]
+    assert len(layers) == 20 and layers.theta_a_deg.between(15, 30).all()
