@@ -6,7 +6,6 @@ the README is updated (`make paper-report` rebuilds the findings files first).""
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import pandas as pd
@@ -58,33 +57,43 @@ def _drag() -> list[str]:
 
 def _fig3a() -> list[str]:
     f = _json("docs/paper-fig3a/findings.json")
-    t, c = f["track"], f["counts"]
+    t, c, k, a = f["track"], f["counts"], f["cost"], f["amontons"]
     m = f["mobile_line"]
-    dt = [r["delta_theta_c_deg"] for r in m["rows"] if math.isfinite(r["delta_theta_c_deg"])]
     slide = pd.read_csv(ROOT / "bench/results/plate-slide.csv").groupby("p_star").mu_slide.mean()
+    w = next(r for r in f["window"] if r["bounded"])  # the row where the window shows
+    dt = w["delta_theta_deg"]
+    ps = next(r for r in f["p_star_s"] if r["delta_theta_deg"] == dt)
+    rim = next(r for r in f["rim"] if r["delta_theta_deg"] == dt)
     return [f"{m['agree']} of {m['runs']} decided runs fall on the side it",
-            f"Delta-theta {min(dt):.1f}-{max(dt):.2g} deg",
             f"is {slide.min():.2f}-{slide.max():.2f} per P*",
             f"decided runs: {c['n']} of {c['n'] + c['undecided'] + c['bed_failed'] + c['failed']}",
+            f"{k['engine_hours']:.1f} engine-hours",
             f"tracks {t['ratio']:.3f} [{t['lo']:.3f}, {t['hi']:.3f}] P* d",
-            f"{c['bed_failed']} runs with those of Delta-theta 1"]
+            f"at Delta-theta {dt:g}: phi {w['phi_light']:.2f} at P* {w['p_star_light']:g} "
+            f"(p {w['p_light_lower']:.2g}), {w['phi_max']:.2f} at P* {w['p_star_max']:g}, "
+            f"{w['phi_heavy']:.2f} at P* {w['p_star_heavy']:g} (p {w['p_heavy_lower']:.2g})",
+            f"P*_s {ps['p_star_s']:.2f} [{ps['lo']:.2f}, {ps['hi']:.2f}] at Delta-theta {dt:g}",
+            f"arrest at P* {rim['arrest_p_star']:.1f} against the rim model's "
+            f"{rim['rim_published']:.2f} (published) and {rim['rim_derived']:.2f} (derived)",
+            f"Delta-theta {a['delta_theta_c_deg']:.1f} deg",
+            f"{a['slid_beyond']} of {a['runs_beyond']} decided runs beyond it slid"]
 
 
 def _point_load() -> list[str]:
     f = _json("docs/point-load/findings.json")
     la, t, c = f["layers"], f["trend"], f["counts"]
-    by = {r["delta_theta_deg"]: r for r in f["curve"]}
-    near = [by[k] for k in (1.0, 2.0)]
+    near = [r for r in f["curve"] if r["delta_theta_deg"] in (1.0, 2.0)]
     out = [f"theta_a = {la['theta_a_deg']:.2f} [{la['lo']:.2f}, {la['hi']:.2f}] deg over the "
            f"{la['packings']} layers (sd {la['theta_a_sd']:.2f}",
-           f"{c['runs']} of 100 load runs, {c['engine_hours']:.1f} engine-hours",
+           f"{c['runs']} load runs, {c['engine_hours']:.1f} engine-hours",
            f"Spearman rho {t['rho']:.2f} (p {t['p']:.1g}, {t['n']} runs)",
            f"({sum(r['bed_failed'] for r in near)} of {sum(r['ok'] for r in near)})",
            f"at {la['theta_creep_deg']:.1f} deg of tilt"]
-    for k in (4.0, 6.0, 8.0):
-        r = by[k]
-        out.append(f"{r['p_star_mean']:.1f} [{r['p_star_lo']:.1f}, {r['p_star_hi']:.1f}] at "
-                   f"{'Delta-theta ' if k == 4.0 else ''}{k:g}")
+    for r in f["curve"]:
+        if r["destabilized"]:
+            out.append(f"| {r['delta_theta_deg']:g} | {r['p_star_mean']:.1f} "
+                       f"[{r['p_star_lo']:.1f}, {r['p_star_hi']:.1f}] | {r['destabilized']} of "
+                       f"{r['ok']} |")
     return out
 
 
