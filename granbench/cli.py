@@ -416,9 +416,8 @@ def cmd_report(args) -> int:
 def cmd_export(args) -> int:
     import pandas as pd
 
-    from granbench.study.store import Store
-
     from granbench.study.spec import tilt_kind
+    from granbench.study.store import Store
 
     store = Store(_study_dir(args.dir))
     spec = _study_json(args.dir)

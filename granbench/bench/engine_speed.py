@@ -27,12 +27,9 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from granbench.bench.memory import box_for
+from granbench.bench.memory import box_for, fixed_step_bed
 from granbench.engines import ENGINES, get_engine
 from granbench.engines.base import Engine
-from granbench.pipeline import render_deck
-from granbench.scenes import bed as bed_scene
-from granbench.scenes import packing
 
 # (grains, steps): 20000 steps are 0.34 s, the cloud falls (0.1 s) and packs
 SIZES = {"quick": (2000, 20000), "full": (6000, 20000)}
@@ -45,19 +42,11 @@ def _children_cpu() -> float:
 
 def bed_run(engine: Engine, n: int, steps: int, rundir: Path) -> dict[str, Any]:
     """One `bed` run of n grains for exactly `steps` steps: status, CPU and wall seconds."""
-    p = dataclasses.replace(box_for(n), rolling_friction=0.1)
-    grains = packing.loose_cloud(n, p.lx, p.ly, p.r_min, p.r_max, seed=1, z0=0.0)
-    ctx = bed_scene.bed_context(p, grains)
-    ctx.update(steps=steps, min_steps=steps, ke_settled=0.0, check_every=max(1, steps // 10))
     found = engine.find()
     if found is None:
         return {"status": "engine_not_found", "message": engine.missing_message()}
-    rundir.mkdir(parents=True, exist_ok=True)
-    engine.write_inputs(rundir, {"grains": grains})
-    deck = render_deck(engine, "bed", ctx, rundir, {"grains": grains})
-    prepare = getattr(engine, "prepare", None)  # e.g. YADE's yadeimport.py symlink
-    if prepare is not None:
-        prepare(rundir)
+    p = dataclasses.replace(box_for(n), rolling_friction=0.1)
+    deck, ctx = fixed_step_bed(engine, p, n, steps, max(1, steps // 10), rundir)
     cpu0 = _children_cpu()
     outcome = engine.launch(found, deck, 1800.0, 1)
     cpu = _children_cpu() - cpu0

@@ -35,22 +35,29 @@ def box_for(n: int) -> bed_scene.BedParams:
     return bed_scene.BedParams(length_d=side, width_d=side, rolling_friction=0.0)
 
 
-def peak_rss(engine: Engine, n: int, rundir: Path, steps: int = 50,
-             timeout_s: float = 900.0) -> dict[str, Any]:
-    """Peak RSS [bytes] of one `bed` run of n grains (status from the adapter's classify)."""
-    p = box_for(n)
+def fixed_step_bed(engine: Engine, p: bed_scene.BedParams, n: int, steps: int,
+                   check_every: int, rundir: Path) -> tuple[Path, dict[str, Any]]:
+    """The deck of a `bed` pour of n grains that runs exactly `steps` steps (never stops
+    early: no settling criterion), ready to launch in rundir; and its context."""
     grains = packing.loose_cloud(n, p.lx, p.ly, p.r_min, p.r_max, seed=1, z0=0.0)
     ctx = bed_scene.bed_context(p, grains)
-    ctx.update(steps=steps, min_steps=steps, ke_settled=0.0, check_every=steps)
-    found = engine.find()
-    if found is None:
-        return {"engine": engine.name, "n_grains": n, "status": "engine_not_found"}
+    ctx.update(steps=steps, min_steps=steps, ke_settled=0.0, check_every=check_every)
     rundir.mkdir(parents=True, exist_ok=True)
     engine.write_inputs(rundir, {"grains": grains})
     deck = render_deck(engine, "bed", ctx, rundir, {"grains": grains})
     prepare = getattr(engine, "prepare", None)  # e.g. YADE's yadeimport.py symlink
     if prepare is not None:
         prepare(rundir)
+    return deck, ctx
+
+
+def peak_rss(engine: Engine, n: int, rundir: Path, steps: int = 50,
+             timeout_s: float = 900.0) -> dict[str, Any]:
+    """Peak RSS [bytes] of one `bed` run of n grains (status from the adapter's classify)."""
+    found = engine.find()
+    if found is None:
+        return {"engine": engine.name, "n_grains": n, "status": "engine_not_found"}
+    deck, _ = fixed_step_bed(engine, box_for(n), n, steps, steps, rundir)
     argv = engine.command(found, deck, 1)
     out_p, err_p = rundir / "stdout.txt", rundir / "stderr.txt"
     t0 = time.perf_counter()
