@@ -396,13 +396,34 @@ def cmd_status(args) -> int:
         print(f"done {total['ok']}  failed {total['failed']}  pending {left}")
         print("\n".join(lines))
         return 0
-    print(line(total, per_engine * len(engines)))
+    closed_runs, notes = _closed_status(store, spec, engines)
+    print(line(total, per_engine * len(engines) - closed_runs))
+    if notes:
+        print("\n".join(notes))
     _warn_damaged(store)
     if len(counts) > 1:
         width = max(len(e) for e in counts)
         for e, c in counts.items():
             print(f"  {e:{width}s}  {line(c, per_engine if e in engines else 0)}")
     return 0
+
+
+def _closed_status(store, spec: dict, engines: list[str]) -> tuple[int, list[str]]:
+    """(runs a grid study with bed_fail_runs will not run, one line per engine saying why)."""
+    if not spec.get("bed_fail_runs"):
+        return 0, []
+    from granbench.study.execute import closed_tallies
+
+    records = store.records()
+    skipped, notes = 0, []
+    for e in engines:
+        closed = closed_tallies(records, spec["scene"], spec["bed_fail_runs"], e)
+        if closed:
+            left = sum(max(0, spec["repeats"] - t.runs) for t in closed.values())
+            skipped += left
+            notes.append(f"  {e}: {len(closed)} points closed as bed_fails (runs mostly "
+                         f"bed_failed): {left} of their runs are not run")
+    return skipped, notes
 
 
 def cmd_report(args) -> int:

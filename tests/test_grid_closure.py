@@ -64,7 +64,8 @@ def runs_per_point(root: Path) -> dict[float, int]:
     return table.groupby("delta_theta_deg").size().to_dict()
 
 
-def test_a_point_that_always_fails_is_closed_after_four_packings(tmp_path, monkeypatch):
+def test_a_point_that_always_fails_is_closed_after_four_packings(tmp_path, monkeypatch,
+                                                                 capsys):
     run, _ = fake_runner()
     monkeypatch.setattr(tasks, "run_task", run)
     out = tmp_path / "out"
@@ -72,6 +73,11 @@ def test_a_point_that_always_fails_is_closed_after_four_packings(tmp_path, monke
     execute.run_study(study, workers=2, quiet=True, log=lambda m: None)
     # 4 of 4 bed_failed: the 95 % Wilson bound (0.51) is above 1/2; 1 of 2 never gets there
     assert runs_per_point(out) == {1.0: 4, 2.0: 10, 6.0: 10}
+    # status counts what is left without the closed point's 6 packings, and says why
+    assert main(["status", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("done 24  failed 0  pending 0\n")
+    assert "1 points closed as bed_fails (runs mostly bed_failed): 6 of their runs" in text
     assert json.loads((out / "study.json").read_text())["bed_fail_runs"] == 4
     f = threshold.from_study(out)
     assert f["closed"] == [{"delta_theta_deg": 1.0, "runs": 4, "bed_failed": 4}]

@@ -14,7 +14,7 @@ import math
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from granbench import procs
 from granbench.errors import Fault, InputError, Interrupted
@@ -45,15 +45,20 @@ def closed_points(study: Study, engine: str, store: Store) -> set[sampling.Point
     """The grid points of `engine` whose recorded runs are mostly bed_failed (the rule of
     sampling.bed_fails at 95 %): the bed, not the scene, decides them, so they get no more
     packings. A pure function of the records, so a resumed study closes the same points."""
-    design = sampling.Design(confidence=GRID_CLOSE_CONFIDENCE,
-                             bed_fail_runs=study.bed_fail_runs)
+    return set(closed_tallies(store.records(), study.scene, study.bed_fail_runs, engine))
+
+
+def closed_tallies(records: list[dict[str, Any]], scene: str, bed_fail_runs: int,
+                   engine: str) -> dict[sampling.PointKey, sampling.Tally]:
+    """The closed points of `engine` among `records` and their tallies (runs, bed_failed)."""
+    design = sampling.Design(confidence=GRID_CLOSE_CONFIDENCE, bed_fail_runs=bed_fail_runs)
     tallies: dict[sampling.PointKey, sampling.Tally] = {}
-    for rec in store.records():
-        if rec.get("kind") == study.scene and rec.get("engine") == engine:
+    for rec in records:
+        if rec.get("kind") == scene and rec.get("engine") == engine:
             t = tallies.setdefault(sampling.key_of(rec.get("point") or {}), sampling.Tally())
             t.runs += 1
             t.bed += (rec.get("summary") or {}).get("outcome") == "bed_failed"
-    return {p for p, t in tallies.items() if sampling.bed_fails(t, design)}
+    return {p: t for p, t in tallies.items() if sampling.bed_fails(t, design)}
 
 
 def _run_closing(study: Study, pool: Pool, todo: list[Task], store: Store, timeout_s: float,
