@@ -13,6 +13,7 @@ import h5py
 import pandas as pd
 import pytest
 
+from granbench.bench.harness import TINY_SLIDER_FIXED
 from granbench.engines import ENGINES
 from granbench.errors import InputError
 from granbench.study import spec, tasks
@@ -28,17 +29,7 @@ scene = "slider"
 engine = "liggghts"
 repeats = 2
 theta_a = 28.0
-[fixed]
-length_d = 12.0
-width_d = 8.0
-depth_d = 3.0
-diameter_m = 6.0e-3
-young_pa = 5.0e6
-sigma_star = 9.0
-shallow_ok = true
-l_star = 6.0
-max_time_s = 0.3
-[grid]
+""" + TINY_SLIDER_FIXED + """[grid]
 delta_theta_deg = [3.0]
 p_star = [0.2, 5.0]
 """
