@@ -160,14 +160,13 @@ def cmd_doctor(args) -> int:
 
 
 def cmd_render(args) -> int:
+    from granbench.pipeline import render_deck
+
     params = catalog.params_for(args.case, parse_set_options(args.set))
     eng = get_engine(args.engine)
     entry = catalog.entry(args.case)
     context, inputs = entry.build(params)
-    from granbench.pipeline import render_deck
-
-    eng.write_inputs(_mkdir(args.out), inputs)
-    print(render_deck(eng, entry.template, context, args.out, inputs))
+    print(render_deck(eng, entry.template, context, _mkdir(args.out), inputs))
     return 0
 
 

@@ -22,15 +22,19 @@ from granbench.runner import RunResult, RunStatus, tail
 def render_deck(engine: Engine, case: str, context: Mapping[str, Any], rundir: Path,
                 inputs: Mapping[str, pd.DataFrame]) -> Path:
     """The context checked against its deck family (granbench.decks: one line naming the
-    key when it does not fit), then rendered by the engine; returns the deck's path."""
-    return engine.render(case, decks.deck(case, context).as_context(), rundir, inputs)
+    key when it does not fit, before anything is written), then the input tables written and
+    the deck rendered by the engine into rundir; returns the deck's path."""
+    deck = decks.deck(case, context)
+    engine.write_inputs(rundir, inputs)
+    return engine.render(case, deck.as_context(), rundir, inputs)
 
 
 def run_case(engine: Engine, case: str, context: dict[str, Any], rundir: Path,
              timeout_s: float = 600.0, nprocs: int = 1, params: dict[str, Any] | None = None,
              inputs: dict[str, pd.DataFrame] | None = None
              ) -> tuple[RunResult, dict[str, pd.DataFrame]]:
-    """`inputs` are tables the deck reads (written by the engine adapter before rendering)."""
+    """`inputs` are tables the deck reads (written by the engine adapter before rendering:
+    render_deck)."""
     engine.check_nprocs(nprocs)
     rundir = Path(rundir)
     rundir.mkdir(parents=True, exist_ok=True)
@@ -41,7 +45,6 @@ def run_case(engine: Engine, case: str, context: dict[str, Any], rundir: Path,
                            message=engine.missing_message(), **base)
         result.write(rundir / "run.json")
         return result, {}
-    engine.write_inputs(rundir, inputs or {})
     deck = render_deck(engine, case, context, rundir, inputs or {})
     outcome = engine.launch(found, deck, timeout_s, nprocs)
     status, message, log_tail = engine.classify(outcome)

@@ -38,6 +38,17 @@ def _close(a, b, path="") -> None:
         assert a == b, path
 
 
+def _rebuilds(findings: dict, table: pd.DataFrame, docs: Path, csv: str) -> None:
+    """findings and a table recomputed from the committed records equal docs/<study>/'s
+    findings.json and the columns of <csv> they share."""
+    _close(json.loads(json.dumps(findings, default=float)),
+           json.loads((docs / "findings.json").read_text()))
+    committed = pd.read_csv(docs / csv)
+    pd.testing.assert_frame_equal(table.reset_index(drop=True),
+                                  committed[table.columns].reset_index(drop=True),
+                                  check_dtype=False)
+
+
 @pytest.mark.parametrize("study", STUDIES)
 def test_committed_study_rebuilds_its_findings_and_phi_table(study):
     data, docs = ROOT / "data" / study, ROOT / "docs" / study
@@ -47,14 +58,8 @@ def test_committed_study_rebuilds_its_findings_and_phi_table(study):
     f = from_study(data)
     if study == "paper-fig3a":  # `make fig3a-report`: with the drag study's mu(P*) line
         f["mobile_line"] = from_studies(data, ROOT / "data" / "drag", f["theta_a_deg"])
-    f = json.loads(json.dumps(f, default=float))
-    _close(f, json.loads((docs / "findings.json").read_text()))
     runs = Store(data).table("slider")
-    phi = sliding_probability(runs, ["delta_theta_deg", "p_star"])
-    committed = pd.read_csv(docs / "phi.csv")
-    pd.testing.assert_frame_equal(phi.reset_index(drop=True),
-                                  committed[phi.columns].reset_index(drop=True),
-                                  check_dtype=False)
+    _rebuilds(f, sliding_probability(runs, ["delta_theta_deg", "p_star"]), docs, "phi.csv")
 
 
 def test_committed_drag_study_rebuilds_its_findings_and_mu_table():
@@ -65,13 +70,8 @@ def test_committed_drag_study_rebuilds_its_findings_and_mu_table():
     data, slow, docs = ROOT / "data" / "drag", ROOT / "data" / "drag-slow", ROOT / "docs" / "drag"
     for d in (data, slow):
         assert (d / "records.jsonl.gz").exists(), f"{d}: records are committed packed"
-    f = json.loads(json.dumps(friction.from_study(data, slow), default=float))
-    _close(f, json.loads((docs / "findings.json").read_text()))
-    curve = friction.mu_curve(Store(data).table("drag"))
-    committed = pd.read_csv(docs / "mu.csv")
-    pd.testing.assert_frame_equal(curve.reset_index(drop=True),
-                                  committed[curve.columns].reset_index(drop=True),
-                                  check_dtype=False)
+    _rebuilds(friction.from_study(data, slow), friction.mu_curve(Store(data).table("drag")),
+              docs, "mu.csv")
 
 
 def test_committed_point_load_study_rebuilds_its_findings_and_threshold_table():
@@ -81,13 +81,9 @@ def test_committed_point_load_study_rebuilds_its_findings_and_threshold_table():
 
     data, docs = ROOT / "data" / "point-load", ROOT / "docs" / "point-load"
     assert (data / "records.jsonl.gz").exists(), "the study's records are committed packed"
-    f = json.loads(json.dumps(threshold.from_study(data), default=float))
-    _close(f, json.loads((docs / "findings.json").read_text()))
-    curve = threshold.threshold_curve(Store(data).table("point-load"))
-    committed = pd.read_csv(docs / "threshold.csv")
-    pd.testing.assert_frame_equal(curve.reset_index(drop=True),
-                                  committed[curve.columns].reset_index(drop=True),
-                                  check_dtype=False)
+    _rebuilds(threshold.from_study(data),
+              threshold.threshold_curve(Store(data).table("point-load")), docs,
+              "threshold.csv")
 
 
 def test_exports_carry_the_quantity_the_outcome_and_the_layers(tmp_path):

@@ -8,10 +8,11 @@ import json
 from pathlib import Path
 
 import pytest
+from fake_runs import finish_despite_crashes, run_with
 
 from granbench.cli import main
 from granbench.errors import InputError
-from granbench.study import execute, spec, tasks, threshold
+from granbench.study import spec, threshold
 from granbench.study.store import Store
 
 STUDY = """
@@ -66,11 +67,8 @@ def runs_per_point(root: Path) -> dict[float, int]:
 
 def test_a_point_that_always_fails_is_closed_after_four_packings(tmp_path, monkeypatch,
                                                                  capsys):
-    run, _ = fake_runner()
-    monkeypatch.setattr(tasks, "run_task", run)
     out = tmp_path / "out"
-    study = spec.load(write(tmp_path, STUDY), out=str(out))
-    execute.run_study(study, workers=2, quiet=True, log=lambda m: None)
+    run_with(monkeypatch, fake_runner()[0], write(tmp_path, STUDY), out, workers=2)
     # 4 of 4 bed_failed: the 95 % Wilson bound (0.51) is above 1/2; 1 of 2 never gets there
     assert runs_per_point(out) == {1.0: 4, 2.0: 10, 6.0: 10}
     # status counts what is left without the closed point's 6 packings, and says why
@@ -85,8 +83,8 @@ def test_a_point_that_always_fails_is_closed_after_four_packings(tmp_path, monke
                for line in threshold.point_lines(f))
     # without the rule every point gets every packing, and nothing is said to be closed
     plain = tmp_path / "plain"
-    execute.run_study(spec.load(write(tmp_path, STUDY.replace("bed_fail_runs = 4\n", "")),
-                                out=str(plain)), workers=1, quiet=True, log=lambda m: None)
+    run_with(monkeypatch, fake_runner()[0],
+             write(tmp_path, STUDY.replace("bed_fail_runs = 4\n", "")), plain)
     assert runs_per_point(plain) == {1.0: 10, 2.0: 10, 6.0: 10}
     assert threshold.from_study(plain)["closed"] == []
     assert "bed_fail_runs" not in json.loads((plain / "study.json").read_text())
@@ -94,22 +92,12 @@ def test_a_point_that_always_fails_is_closed_after_four_packings(tmp_path, monke
 
 def test_a_killed_study_resumes_to_the_same_records(tmp_path, monkeypatch):
     path = write(tmp_path, STUDY)
-    run, _ = fake_runner()
-    monkeypatch.setattr(tasks, "run_task", run)
     ref = tmp_path / "ref"
-    execute.run_study(spec.load(path, out=str(ref)), workers=1, quiet=True, log=lambda m: None)
+    run_with(monkeypatch, fake_runner()[0], path, ref)
     out = tmp_path / "out"
-    for _ in range(30):  # killed after every 3 runs until it finishes
-        run, _ = fake_runner(crash_after=3)
-        monkeypatch.setattr(tasks, "run_task", run)
-        try:
-            execute.run_study(spec.load(path, out=str(out)), workers=1, quiet=True,
-                              log=lambda m: None)
-            break
-        except Crash:
-            pass
-    else:
-        pytest.fail("the study never finished")
+    # killed after every 3 runs until it finishes
+    finish_despite_crashes(monkeypatch, lambda: fake_runner(crash_after=3)[0], path, out,
+                           Crash, 30)
     ids = {r["id"]: r["summary"]["outcome"] for r in Store(ref).records()}
     assert {r["id"]: r["summary"]["outcome"] for r in Store(out).records()} == ids
 

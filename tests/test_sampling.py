@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from fake_runs import finish_despite_crashes
 
 from granbench.cli import main
 from granbench.errors import InputError
@@ -474,15 +475,8 @@ def test_bed_fails_closes_points_in_a_study_and_a_resumed_study_agrees(tmp_path,
     expected = records(ref)
     # killed part-way through rounds again and again, then finished: the same runs
     out = tmp_path / "out"
-    for _ in range(40):
-        run, _ = bed_runner(bad, crash_after=15)
-        monkeypatch.setattr(tasks, "run_task", run)
-        try:
-            execute.run_study(spec.load(path, out=str(out)), workers=1, quiet=True,
-                              log=lambda m: None)
-            break
-        except Crash:
-            pass
+    finish_despite_crashes(monkeypatch, lambda: bed_runner(bad, crash_after=15)[0], path, out,
+                           Crash, 40)
     run, _ = bed_runner(bad)
     monkeypatch.setattr(tasks, "run_task", run)
     execute.run_study(spec.load(path, out=str(out)), workers=2, quiet=True, log=lambda m: None)

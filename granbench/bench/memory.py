@@ -43,7 +43,6 @@ def fixed_step_bed(engine: Engine, p: bed_scene.BedParams, n: int, steps: int,
     ctx = bed_scene.bed_context(p, grains)
     ctx.update(steps=steps, min_steps=steps, ke_settled=0.0, check_every=check_every)
     rundir.mkdir(parents=True, exist_ok=True)
-    engine.write_inputs(rundir, {"grains": grains})
     deck = render_deck(engine, "bed", ctx, rundir, {"grains": grains})
     prepare = getattr(engine, "prepare", None)  # e.g. YADE's yadeimport.py symlink
     if prepare is not None:

@@ -42,7 +42,6 @@ def one_run(engine: Engine, probe: probes.Probe, rundir: Path) -> dict[str, floa
     found, t["find"] = _timed(engine.find)
     assert found is not None
     t0 = time.perf_counter()
-    engine.write_inputs(rundir, probe.inputs)
     deck = render_deck(engine, probe.case, probe.context, rundir, probe.inputs)
     t["render"] = time.perf_counter() - t0
     outcome, t["launch"] = _timed(engine.launch, found, deck, 600.0, 1)

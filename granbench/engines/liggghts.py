@@ -255,16 +255,15 @@ _IDS_PER_LINE = 40  # `group NAME id ...` adds to a group: long id lists go on s
 
 def with_grains(context: dict[str, Any], inputs: Mapping[str, pd.DataFrame]
                 ) -> tuple[dict[str, Any], pd.DataFrame | None]:
-    """A copy of the context naming the case's grain table (when it has one: inputs["grains"],
-    written by write_inputs as grains.txt) and the table, with the mean radius as `radius`
-    unless the context sets it."""
+    """A copy of the context and the case's grain table (inputs["grains"], which its
+    `grains_file` names: granbench.decks), with the mean radius as `radius` unless the
+    context sets it."""
     ctx = dict(context)
     grains = inputs.get("grains")
     if grains is None:
         if "grains_file" in ctx:
             raise InputError("grains", "the context names a grain table but none was given")
         return ctx, None
-    ctx.setdefault("grains_file", "grains.txt")
     ctx.setdefault("radius", float(grains["radius"].mean()))
     return ctx, grains
 

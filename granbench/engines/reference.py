@@ -49,11 +49,9 @@ class Reference(Engine):
 
     def render(self, case: str, context: dict[str, Any], rundir: Path,
                inputs: Mapping[str, pd.DataFrame] | None = None) -> Path:
+        # the deck reads its tables from the files base.write_inputs wrote, by the names the
+        # context gives (grains_file); `case` is in every context (granbench.decks)
         ctx = {k: _json_safe(v, k) for k, v in context.items()}
-        # the deck reads the grains from the file base.write_inputs wrote (grains.txt)
-        if "grains" in (inputs or {}):
-            ctx.setdefault("grains_file", "grains.txt")
-        ctx.setdefault("case", case)
         ctx.setdefault("engine", self.name)
         rundir.mkdir(parents=True, exist_ok=True)
         path = rundir / self.descriptor.deck_name
@@ -83,7 +81,7 @@ class Reference(Engine):
             return {"particles": output.read_table(rundir)}
         tables = {"series": output.read_named(rundir, "series", tuple(ctx["series_columns"]))}
         if "grains" in writes:
-            tables["grains"] = output.read_named(rundir, "grains", output.SCENE_TABLES["grains"])
+            tables["grains"] = output.read_named(rundir, "grains", output.GRAIN_COLUMNS)
         return tables
 
 

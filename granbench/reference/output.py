@@ -63,13 +63,11 @@ def read_table(rundir: Path) -> pd.DataFrame:
     return df.astype({"step": "int64", "id": "int64"})
 
 
-SCENE_TABLES = {"grains": ("id", "x", "y", "z", "vx", "vy", "vz", "radius"),
-                "series": ("time", "ke")}
-TILT_SERIES = ("time", "theta_deg", "ke", "surface_disp")
+# a prepared bed's or layer's grains (its series' columns come with the deck: series_columns)
+GRAIN_COLUMNS = ("id", "x", "y", "z", "vx", "vy", "vz", "radius")
 PLATE_SERIES = ("time", "x", "y", "z", "vx", "vy", "vz")  # the plate's centre and velocity
 SLIDER_SERIES = PLATE_SERIES + ("bed_disp",)
 DRAG_SERIES = PLATE_SERIES + ("fx_drive", "fz_contact")
-POINT_LOAD_SERIES = ("time", "load", "slope_deg", "ke")
 
 
 def write_named(df: pd.DataFrame, rundir: Path, name: str) -> Path:

@@ -41,16 +41,12 @@ if TYPE_CHECKING:
 GRID_CLOSE_CONFIDENCE = 0.95
 
 
-def closed_points(study: Study, engine: str, store: Store) -> set[sampling.PointKey]:
-    """The grid points of `engine` whose recorded runs are mostly bed_failed (the rule of
-    sampling.bed_fails at 95 %): the bed, not the scene, decides them, so they get no more
-    packings. A pure function of the records, so a resumed study closes the same points."""
-    return set(closed_tallies(store.records(), study.scene, study.bed_fail_runs, engine))
-
-
 def closed_tallies(records: list[dict[str, Any]], scene: str, bed_fail_runs: int,
                    engine: str) -> dict[sampling.PointKey, sampling.Tally]:
-    """The closed points of `engine` among `records` and their tallies (runs, bed_failed)."""
+    """The grid points of `engine` whose recorded runs are mostly bed_failed (the rule of
+    sampling.bed_fails at 95 %), with their tallies (runs, bed_failed): the bed, not the
+    scene, decides them, so they get no more packings. A pure function of the records, so a
+    resumed study closes the same points."""
     design = sampling.Design(confidence=GRID_CLOSE_CONFIDENCE, bed_fail_runs=bed_fail_runs)
     tallies: dict[sampling.PointKey, sampling.Tally] = {}
     for rec in records:
@@ -66,7 +62,9 @@ def _run_closing(study: Study, pool: Pool, todo: list[Task], store: Store, timeo
     """A grid study with bed_fail_runs: packing after packing (seed order), each wave without
     the points its engine's records have closed by then."""
     for seed in sorted({t.seed for t in todo}):
-        closed = {e: closed_points(study, e, store) for e in {t.engine for t in todo}}
+        records = store.records()
+        closed = {e: closed_tallies(records, study.scene, study.bed_fail_runs, e)
+                  for e in {t.engine for t in todo}}
         wave = [t for t in todo if t.seed == seed]
         run = [t for t in wave if sampling.key_of(t.point) not in closed[t.engine]]
         if len(run) < len(wave):

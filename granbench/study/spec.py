@@ -206,7 +206,7 @@ def _optional(path: Path, head: dict[str, Any], key: str, hi: float, what: str) 
 
 
 def _design(path: Path, head: dict[str, Any], scene: str, grid: dict[str, list[Any]],
-            repeats: int, n_points: int) -> Design | None:
+            repeats: int, n_points: int, bed: int) -> Design | None:
     """The adaptive design of `sampling = "adaptive"`, checked against the grid: the first
     pass (every point, `first_repeats` packings) must fit in the budget `max_runs`."""
     mode = head.get("sampling", "grid")
@@ -252,7 +252,6 @@ def _design(path: Path, head: dict[str, Any], scene: str, grid: dict[str, list[A
                    " (at most study.repeats)")
     edge = _optional(path, head, "edge_resolution", 1.0,
                      "a half-width of the fitted crossing's interval in decades of P*")
-    bed = _bed_fail_runs(path, head, scene, repeats)
     return Design(tuple(sorted(set(levels))), confidence, first, repeats, budget, refine,
                   step, float(resolution), bracket, float(edge), bed)
 
@@ -312,11 +311,11 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
     checks.check_types(path, "tilt", tilt, fields_of(tilt_type))
     checks.check_grid(path, fixed, grid, repeats, len(selected or engines))
     n_points = math.prod(len(v) for v in grid.values())
-    design = _design(path, head, scene, grid, repeats, n_points)
+    bed = _bed_fail_runs(path, head, scene, repeats)
+    design = _design(path, head, scene, grid, repeats, n_points, bed)
     study = Study(str(path), head.get("name", path.stem), scene, engines, repeats, theta_a,
                   out or head.get("out", f"results/{path.stem}"), fixed, grid, tilt,
-                  selected, _nprocs(path, head, nprocs, selected or engines), design,
-                  _bed_fail_runs(path, head, scene, repeats))
+                  selected, _nprocs(path, head, nprocs, selected or engines), design, bed)
     try:
         with_overrides(tilt_type(), tilt)
     except InputError as exc:

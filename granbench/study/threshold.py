@@ -85,27 +85,23 @@ def from_study(root: Path) -> dict[str, Any]:
         raise InputError("DIR", f"{root}: no point-load runs recorded yet")
     out = point_findings(runs, store.table(tilt_kind(spec["scene"])))
     out["theta_a"] = spec.get("theta_a")
-    out["closed"] = closed(runs, sorted(spec.get("grid", {})), spec.get("bed_fail_runs", 0))
+    out["closed"] = closed(store, spec["scene"], spec.get("bed_fail_runs", 0))
     return out
 
 
-def closed(runs: pd.DataFrame, keys: list[str], bed_fail_runs: int) -> list[dict[str, Any]]:
+def closed(store: Any, scene: str, bed_fail_runs: int) -> list[dict[str, Any]]:
     """The grid points the study closed (study.bed_fail_runs): their runs were mostly
-    bed_failed, so they got no more packings (the rule of study.execute.closed_points)."""
-    from granbench.study import sampling
-    from granbench.study.execute import GRID_CLOSE_CONFIDENCE
+    bed_failed, so they got no more packings (the runner's own rule,
+    study.execute.closed_tallies), in grid order."""
+    from granbench.study.execute import closed_tallies
 
-    if not bed_fail_runs or not keys or not set(keys) <= set(runs):
+    if not bed_fail_runs:
         return []
-    design = sampling.Design(confidence=GRID_CLOSE_CONFIDENCE, bed_fail_runs=bed_fail_runs)
-    bed = runs.get("outcome", pd.Series("", index=runs.index)) == "bed_failed"
+    records = store.records()
     out = []
-    for point, group in runs.groupby(keys):
-        t = sampling.Tally(runs=len(group), bed=int(bed[group.index].sum()))
-        if sampling.bed_fails(t, design):
-            values = point if isinstance(point, tuple) else (point,)
-            out.append({**dict(zip(keys, values, strict=True)), "runs": len(group),
-                        "bed_failed": t.bed})
+    for engine in sorted({r.get("engine") for r in records}):
+        for point, t in sorted(closed_tallies(records, scene, bed_fail_runs, engine).items()):
+            out.append({**dict(point), "runs": t.runs, "bed_failed": t.bed})
     return out
 
 
