@@ -77,7 +77,7 @@ def test_a_missing_binary_is_engine_not_found_with_the_install_line(engine,
     missing.locate = lambda: None  # the reference's binary is this interpreter
     result, tables = run_case(missing, "impact", impact(), tmp_path)
     assert result.status is RunStatus.ENGINE_NOT_FOUND and tables == {}
-    assert engine.descriptor.install in result.message
+    assert engine.name in result.message and engine.descriptor.install in result.message
 
 
 def test_a_process_killed_by_a_signal_is_a_crash(engine, tmp_path: Path) -> None:

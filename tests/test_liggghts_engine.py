@@ -5,6 +5,7 @@ Marked `liggghts`; skipped when the binary is not installed.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 from pathlib import Path
@@ -111,6 +112,15 @@ def test_huge_timestep_is_unstable_in_parallel(tmp_path: Path) -> None:
     result, _ = run_case(ENGINE, "impact", impact_context(dt=T_C / 50.0 * 100), tmp_path,
                          nprocs=2)
     assert result.status is RunStatus.UNSTABLE, result.message + "\n" + result.log_tail
+
+
+def test_missing_binary_names_what_it_looked_for(tmp_path: Path) -> None:
+    """(The status itself is the engine contract's: tests/test_engine_contract.py.)"""
+    engine = Liggghts()
+    engine.__dict__["descriptor"] = dataclasses.replace(ENGINE.descriptor,
+                                                        binary="liggghts-not-installed")
+    result, _ = run_case(engine, "impact", impact_context(), tmp_path)
+    assert "liggghts-not-installed" in result.message and "apt-get" in result.message
 
 
 @pytest.mark.skipif(shutil.which("mpirun") is None, reason="mpirun missing")

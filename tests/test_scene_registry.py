@@ -24,7 +24,7 @@ def test_every_scene_is_in_the_catalog_under_its_one_name():
     for name, s in registry.SCENES.items():
         assert isinstance(s, Scene) and s.name == name
         e = catalog.entry(name)
-        assert (e.params_type, e.build, e.template) == (s.params_type, s.build, s.template)
+        assert (e.params_type, e.build, e.deck) == (s.params_type, s.build, s.deck)
     with pytest.raises(Exception, match="unknown scene 'sled'"):
         registry.scene("sled")
 

@@ -25,6 +25,9 @@ from granbench.scenes import packing
 from granbench.scenes.grains import GRAVITY, GrainParams
 from granbench.scenes.stage import Scene, SceneResult, Stage, prepare
 
+# the series the bed deck writes while it settles: time [s], kinetic energy [J]
+BED_SERIES = ("time", "ke")
+
 
 @dataclass(frozen=True)
 class BedParams(GrainParams):
@@ -96,7 +99,7 @@ def bed_context(p: BedParams, grains: pd.DataFrame) -> dict[str, Any]:
     steps = math.ceil(p.max_settle_s / p.dt)
     v_max = GRAVITY * fall * 2
     return {
-        "case": "bed", **contract.words("packed_bed", ("grains", "series"), ("time", "ke")),
+        "case": "bed", **contract.words("packed_bed", ("grains", "series"), BED_SERIES),
         **pour_material(p), "natoms": len(grains),
         "lateral": p.lateral, "lx": p.lx, "ly": p.ly, "lz": lz,
         "box_lo": [-d if p.lateral == "walls" else -1e9, -d if p.lateral == "walls" else -1e9,
@@ -208,4 +211,4 @@ def _build(p: BedParams) -> tuple[dict[str, Any], dict[str, pd.DataFrame]]:
 
 
 SCENE = Scene("bed", BedParams, "pour, settle and level a bed", run_bed, _build,
-              series=("time", "ke"))
+              series=BED_SERIES)

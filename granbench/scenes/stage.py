@@ -59,7 +59,7 @@ class Scene:
 
     name: str  # the one name: `run-scene NAME`, study.scene, the record kind
     params_type: type  # its validated parameters
-    doc: str  # one line for `granbench list`
+    doc: str  # what it does, in one line (the catalog's entry)
     run: RunFn  # prepared state (or its own) -> the engine run(s) -> SceneResult
     build: BuildFn  # what `render` writes: the first deck of the scene on its own
     deck: str = ""  # that deck's template stem, when it is not the name
@@ -69,10 +69,6 @@ class Scene:
     theta_a: str = ""  # the scene that measures each packing's theta_a for it ("": none)
     base: type | None = None  # the prepared-state fields it shares with that scene
     quantity: tuple[str, str] | None = None  # (column, words) a comparison of engines reports
-
-    @property
-    def template(self) -> str:
-        return self.deck or self.name
 
 
 # (engine, p, outdir, timeout_s, nprocs) -> the stage's result, its state in tables["bed"]
