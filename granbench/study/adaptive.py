@@ -19,6 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from granbench import procs
 from granbench.study import sampling
 from granbench.study.pools import Pool
 from granbench.study.spec import Study
@@ -153,6 +154,8 @@ def run_adaptive(study: Study, engine: str, version: str, pool: Pool, store: Sto
         before = len(outcomes.rerun)
         run_tasks(pool, todo, store, timeout_s, progress, log, study.nprocs)
         progress.close()
+        if procs.stopping():  # interrupted: run_study says so, and the next run resumes
+            return
         outcomes.rerun |= {t.id for t in todo if store.has(t.id)}
         if todo and all(not store.has(t.id) for t in todo) and len(outcomes.rerun) == before:
             log(f"{engine}: round {plan.round} recorded nothing (runs lost with their "
