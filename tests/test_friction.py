@@ -155,10 +155,18 @@ def test_halving_the_speed_is_checked_against_the_interval(tmp_path):
     same = friction.speed_check(fast, synthetic(tmp_path / "same", speed=0.05).table("drag"))
     moved = friction.speed_check(fast, synthetic(tmp_path / "moved", speed=0.05, shift=0.05,
                                                  jitter=0.005).table("drag"))
-    assert len(same) == 8 and all(r["within"] for r in same)
+    assert len(same) == 8 and all(r["verdict"] == "within" and r["within"] for r in same)
     assert all(r["test"] == "paired" and r["pairs"] == 6 for r in moved)
-    assert not any(r["within"] for r in moved)
+    assert all(r["verdict"] == "moved" and not r["within"] for r in moved)
     assert all(r["lo"] < 0.05 < r["hi"] for r in moved)
+    # two noisy slow packings: no change is detected, but none is ruled out either. A check
+    # that called this quasi-static could never fail for want of data.
+    few = synthetic(tmp_path / "few", packings=2, speed=0.05, jitter=0.02).table("drag")
+    weak = friction.speed_check(fast, few)
+    assert all(r["pairs"] == 2 for r in weak)
+    assert all(r["verdict"] == "inconclusive" for r in weak if r["lo"] < 0 < r["hi"])
+    assert sum(r["verdict"] == "inconclusive" for r in weak) >= 6
+    assert all(r["bound"] >= r["half_width"] for r in weak if r["verdict"] == "inconclusive")
     # a slower study on other packings is compared unpaired (Welch)
     other = synthetic(tmp_path / "other", speed=0.05, shift=0.05, jitter=0.005).table("drag")
     welch = friction.speed_check(fast, other.assign(seed=other.seed + 100))
@@ -172,7 +180,7 @@ def test_cli_findings_of_a_drag_study_with_the_slower_one(tmp_path, capsys):
     assert main(["findings", str(tmp_path / "fast"), "--slower", str(tmp_path / "slow"),
                  "--json", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "minimum of mu at P* 0.6" in text and "a minimum" in text and "within" in text
+    assert "minimum of mu at P* 0.6" in text and "a minimum" in text and "WITHIN" in text
     f = json.loads(out.read_text())
     assert {"curve", "minimum", "ends", "track", "transient", "speed"} <= set(f)
     # a slower study that differs in anything but the speed is refused

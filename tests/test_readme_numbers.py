@@ -52,7 +52,17 @@ def _drag() -> list[str]:
             f"+{e['excess_heavy']:.2f} at P* = {e['p_star_heavy']:g} (p {e['p_heavy_higher']:.1g})",
             _interval(t["ratio"], t["lo"], t["hi"], ".3g") + " P* d",
             f"{c['runs']} of 48 runs", f"{c['engine_hours']:.1f} engine-hours",
-            f"{c['undecided']} of {c['runs']} runs"]
+            f"{c['undecided']} of {c['runs']} runs"] + _speed(f["speed"]["rows"])
+
+
+def _speed(rows: list[dict]) -> list[str]:
+    verdicts = {r["verdict"] for r in rows}
+    word = "inconclusive" if verdicts == {"inconclusive"} else "|".join(sorted(verdicts))
+    ranges = ", ".join(f"[{r['lo']:.2g}, {r['hi']:.2g}]" for r in rows)
+    return [", ".join(f"{r['difference']:+.3f} at {'P* ' if i == 0 else ''}{r['p_star']:g}"
+                      for i, r in enumerate(rows[:-1]))
+            + f" and {rows[-1]['difference']:+.3f} at {rows[-1]['p_star']:g}",
+            f"({ranges})", f"({word};"]
 
 
 def _fig3a() -> list[str]:

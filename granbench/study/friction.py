@@ -206,9 +206,13 @@ def transient(table: pd.DataFrame, tol: float = 0.1, smooth_d: int = 3, hold_d: 
 def speed_check(fast: pd.DataFrame, slow: pd.DataFrame) -> list[dict[str, Any]]:
     """Per P* in both studies: mu at the study's speed and at the slower one, and their
     difference with a 95 % interval: paired over the packings both have (the same bed under
-    the same plate path, so the bed's own undulation cancels), Welch's otherwise. Quasi-static
-    (`within`) when halving the speed moved mu by less than the half-width of the interval of
-    mu at the study's speed."""
+    the same plate path, so the bed's own undulation cancels), Welch's otherwise.
+
+    `verdict` is an equivalence test, so that a check on two packings cannot pass for want of
+    data: `within` (quasi-static shown) when the whole interval of the difference lies inside
+    +- the half-width of mu's own interval at the study's speed; `moved` when it excludes 0;
+    `inconclusive` otherwise. `bound` is the largest change the data leave possible
+    (max |lo|, |hi|): the margin they could have shown."""
     a = mu_curve(fast)
     ga, gb = steady(fast), steady(slow)
     rows = []
@@ -229,13 +233,22 @@ def speed_check(fast: pd.DataFrame, slow: pd.DataFrame) -> list[dict[str, Any]]:
             if len(x) > 1 and len(y) > 1:
                 ci = stats.ttest_ind(y, x, equal_var=False).confidence_interval(0.95)
                 lo, hi = float(ci.low), float(ci.high)
-        half = 0.5 * (ra.mu_hi - ra.mu_lo)
+        half = float(0.5 * (ra.mu_hi - ra.mu_lo))
+        verdict = _verdict(lo, hi, half)
         rows.append({"p_star": float(p), "mu": float(ra.mu_mean), "n": int(len(x)),
                      "mu_slow": float(y.mean()), "n_slow": int(len(y)), "test": kind,
                      "pairs": len(both), "difference": diff, "lo": lo, "hi": hi,
-                     "half_width": float(half),
-                     "within": bool(abs(diff) < half) if math.isfinite(half) else False})
+                     "half_width": half, "bound": max(abs(lo), abs(hi)),
+                     "verdict": verdict, "within": verdict == "within"})
     return rows
+
+
+def _verdict(lo: float, hi: float, margin: float) -> str:
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return "inconclusive"
+    if lo > 0.0 or hi < 0.0:
+        return "moved"
+    return "within" if math.isfinite(margin) and -margin < lo and hi < margin else "inconclusive"
 
 
 def drag_findings(runs: pd.DataFrame, diameter_m: float, slower: pd.DataFrame | None = None,
@@ -258,7 +271,8 @@ def drag_findings(runs: pd.DataFrame, diameter_m: float, slower: pd.DataFrame | 
     if slower is not None:
         rows = speed_check(runs, slower)
         out["speed"] = {"slower_sqrt_gd": slower_speed, "rows": rows,
-                        "all_within": bool(rows and all(r["within"] for r in rows))}
+                        "all_within": bool(rows and all(r["within"] for r in rows)),
+                        "any_moved": any(r["verdict"] == "moved" for r in rows)}
     return out
 
 
@@ -329,11 +343,13 @@ def drag_lines(f: dict[str, Any]) -> list[str]:
                    f" d ({r['runs']} runs)")
     s = f.get("speed")
     if s:
-        out.append(f"speed halved to {num(s['slower_sqrt_gd'])} sqrt(g d) (quasi-static if mu "
-                   f"moves less than its interval):")
+        out.append(f"speed halved to {num(s['slower_sqrt_gd'])} sqrt(g d): quasi-static "
+                   "(within) if the 95 % interval of the change lies inside +- the half-width of "
+                   "mu's interval, moved if it excludes 0, else inconclusive:")
         for r in s["rows"]:
             out.append(f"  P* {r['p_star']:g}: {num(r['mu'])} -> {num(r['mu_slow'])} "
                        f"({r['difference']:+.3f} [{num(r['lo'])}, {num(r['hi'])}] {r['test']}, "
                        f"{r['pairs']} packings in both; interval of mu +-"
-                       f"{num(r['half_width'])}): {'within' if r['within'] else 'MOVED'}")
+                       f"{num(r['half_width'])}): {r['verdict'].upper()}, the change bounded "
+                       f"by +-{num(r['bound'])}")
     return out
