@@ -74,7 +74,7 @@ unit:
 verify:
 	$(PYTHON) -m granbench verify --json results/verify.json
 
-# Benchmarks (write bench/results/, then bench/results/report/index.html). `bench` is the
+# Benchmarks (write bench/results/, then results/bench-report/index.html, not kept). `bench` is the
 # short set (about 15 min: reference DEM vs LIGGGHTS speed, wrapper overhead, contact-level
 # accuracy); `bench-all` adds what takes hours (stability, scene accuracy, scene wall times and
 # skips, the naive slider point).

@@ -23,7 +23,8 @@ writes faults.json with the counts (engines left running, records lost, tracebac
 overstep: the small tilt and slider scenes at 1-4x the default time step: status, outcome and
 resting kinetic energy (default engine LIGGGHTS, minutes); adds `overstep` to stability.json.
 report: one HTML page (index.html) over every result file in --results (default
-bench/results), with a CSV per table and its PNGs, in --out (default <results>/report).
+bench/results), with a CSV per table and its PNGs, in --out (default results/bench-report/,
+outside what the repository keeps: the page is rebuilt from the results, never committed).
 --quick is the smallest configuration (seconds per engine; --scene: under a minute).
 """
 
@@ -46,6 +47,7 @@ from granbench.errors import GranbenchError, InputError
 LONG_STEPS = 1_000_000
 LONG_SLOW = 100_000
 DEFAULT_OUT = Path(granbench.__file__).resolve().parent.parent / "bench" / "results"
+REPORT_OUT = DEFAULT_OUT.parent.parent / "results" / "bench-report"
 
 
 def parser() -> argparse.ArgumentParser:
@@ -58,7 +60,7 @@ def parser() -> argparse.ArgumentParser:
                     help="engine to run (repeatable; default: every installed one)")
     ap.add_argument("--out", type=Path, default=None,
                     help="results directory (report: the report's directory; default "
-                    "<results>/report)")
+                    "results/bench-report)")
     ap.add_argument("--results", type=Path, default=DEFAULT_OUT,
                     help="report: the results directory to read")
     ap.add_argument("--work", type=Path, default=None,
@@ -154,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "report":
             from granbench.bench import html_report
 
-            for path in html_report.build(args.results, args.out or args.results / "report"):
+            for path in html_report.build(args.results, args.out or REPORT_OUT):
                 log(str(path))
             return 0
         args.out = args.out or DEFAULT_OUT
