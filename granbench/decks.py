@@ -74,6 +74,9 @@ class Impact(Analytic):
     gap: float  # [m]
     speed: float  # [m/s]
     tangential_speed: float  # [m/s]
+    # the Mindlin history: "native" (the engine's own), "total" or "incremental" (an engine
+    # refuses one it cannot keep: engines/<name>.toml tangential_history)
+    tangential_history: str = field(default="native", metadata={"omit_default": True})
 
 
 @dataclass(frozen=True, kw_only=True)

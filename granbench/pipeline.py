@@ -15,7 +15,7 @@ import pandas as pd
 
 from granbench import decks
 from granbench.engines.base import Engine
-from granbench.errors import GranbenchError
+from granbench.errors import GranbenchError, InputError
 from granbench.runner import RunResult, RunStatus, tail
 
 
@@ -25,6 +25,10 @@ def render_deck(engine: Engine, case: str, context: Mapping[str, Any], rundir: P
     key when it does not fit, before anything is written), then the input tables written and
     the deck rendered by the engine into rundir; returns the deck's path."""
     deck = decks.deck(case, context)
+    history = context.get("tangential_history", "native")
+    if history != "native" and history not in engine.descriptor.tangential_history:
+        raise InputError("tangential_history", f"{history!r} is not allowed on {engine.name}; "
+                         "allowed: one of " + ", ".join(engine.descriptor.tangential_history))
     engine.write_inputs(rundir, inputs)
     return engine.render(case, deck.as_context(), rundir, inputs)
 

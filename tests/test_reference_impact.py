@@ -188,3 +188,34 @@ def test_oblique_sliding_branch(e_in):
     assert wr == pytest.approx(2.5 * mu * (1 + e_out), rel=tol)
     assert vt == pytest.approx(want["vt_out"], rel=tol)
     assert wr == pytest.approx(want["omega_r"], rel=tol)
+
+
+def _co4(tmp_path, name, **changes):
+    import dataclasses
+
+    from granbench.engines import get_engine
+    from granbench.verify import suite
+
+    item = suite.item("co4-tan0.2")
+    item = dataclasses.replace(item, params=dataclasses.replace(item.params, **changes))
+    measured, note = suite._measure_run(get_engine("reference"), item, tmp_path / name, 300.0)
+    assert measured, note
+    return measured
+
+
+def test_the_two_tangential_histories_differ_only_where_kt_changes(tmp_path):
+    """The total history (LIGGGHTS) and the incremental one (YADE) are the same spring while
+    kt is constant (Hooke) and differ when it follows the overlap (Hertz-Mindlin): on the
+    sticking oblique impact the incremental spring gives the 3 % lower spin YADE measures."""
+    hooke = {h: _co4(tmp_path, f"hooke-{h}", model="hooke", tangential_history=h)
+             for h in ("total", "incremental")}
+    for q in ("omega_r", "vt_out"):
+        assert hooke["incremental"][q] == pytest.approx(hooke["total"][q], rel=1e-9)
+    hertz = {h: _co4(tmp_path, f"hertz-{h}", tangential_history=h)
+             for h in ("native", "total", "incremental")}
+    assert hertz["native"] == hertz["total"]  # the reference's own is LIGGGHTS' form
+    ratio = hertz["incremental"]["omega_r"] / hertz["total"]["omega_r"]
+    assert 0.96 < ratio < 0.98
+    # the restitution is the normal law's alone
+    assert hertz["incremental"]["restitution"] == pytest.approx(hertz["total"]["restitution"],
+                                                                rel=1e-9)

@@ -123,6 +123,50 @@ def test_agree_rows_per_engine_pair():
     assert suite.agree_rows(item, {"liggghts": measured["liggghts"]}, {"liggghts": ""}) == []
 
 
+def test_agree_rows_pair_engines_on_the_same_tangential_history():
+    """YADE keeps the incremental Mindlin history, LIGGGHTS the total one: they are compared
+    only with a partner on their own law (the reference run in it), never with each other."""
+    item = suite.item("co4-tan0.2")
+    measured = {"liggghts": {"omega_r": 0.16322, "vt_out": 0.134614},
+                "reference": {"omega_r": 0.16322, "vt_out": 0.134614},
+                "yade": {"omega_r": 0.158392, "vt_out": 0.136453},
+                "reference/incremental": {"omega_r": 0.158450, "vt_out": 0.136520}}
+    history = {"liggghts": "total", "reference": "total", "yade": "incremental",
+               "reference/incremental": "incremental"}
+    rows = suite.agree_rows(item, measured, {e: "" for e in measured}, history)
+    pairs = {(r.engine, r.against) for r in rows}
+    assert pairs == {("liggghts", "reference"), ("reference/incremental", "yade")}
+    assert all(r.passed for r in rows)
+    # the same values on one law (no history given) fail across the formulations
+    assert not all(r.passed for r in suite.agree_rows(item, measured, {e: "" for e in measured}))
+
+
+def test_engines_declare_the_tangential_history_they_keep():
+    from granbench.engines import ENGINES, get_engine
+
+    for name in ENGINES:
+        kept = get_engine(name).descriptor.tangential_history
+        assert kept and set(kept) <= {"total", "incremental"}, name
+    assert get_engine("yade").descriptor.tangential_history == ("incremental",)
+    assert get_engine("liggghts").descriptor.tangential_history == ("total",)
+    assert set(get_engine("reference").descriptor.tangential_history) == {"total",
+                                                                            "incremental"}
+
+
+def test_an_engine_refuses_a_history_it_cannot_keep(tmp_path):
+    import dataclasses
+
+    from granbench.engines import get_engine
+    from granbench.errors import InputError
+    from granbench.pipeline import render_deck
+    from granbench.verify.cases import impact_context
+
+    p = dataclasses.replace(suite.item("co4-tan0.2").params, tangential_history="incremental")
+    with pytest.raises(InputError, match="tangential_history.*liggghts"):
+        render_deck(get_engine("liggghts"), "impact", impact_context(p), tmp_path, {})
+    assert not any(tmp_path.iterdir())  # refused before anything was written
+
+
 def test_verify_json_rows_carry_their_check(tmp_path, capsys):
     out = tmp_path / "verify.json"
     assert main(["verify", "--engine", "reference", "--case", "co4-tan0.2",

@@ -47,12 +47,15 @@ class Descriptor:
     deck_name: str
     template_ext: str
     extra: dict[str, Any]
+    # the tangential (Mindlin no-slip) histories its contact law can keep, its own first:
+    # "total" (a displacement times the current kt) or "incremental" (the elastic force)
+    tangential_history: tuple[str, ...] = ("total",)
 
     @classmethod
     def load(cls, name: str) -> Descriptor:
         data = tomllib.loads((descriptors_dir() / f"{name}.toml").read_text())
         known = {"name", "order", "summary", "apt_package", "binary", "install", "serial",
-                 "parallel", "deck_name", "template_ext"}
+                 "parallel", "deck_name", "template_ext", "tangential_history"}
         return cls(
             name=data["name"], summary=data.get("summary", ""),
             apt_package=data.get("apt_package", ""), binary=data.get("binary", ""),
@@ -60,6 +63,7 @@ class Descriptor:
             parallel=tuple(data.get("parallel", ())), deck_name=data["deck_name"],
             template_ext=data["template_ext"],
             extra={k: v for k, v in data.items() if k not in known},
+            tangential_history=tuple(data.get("tangential_history", ("total",))),
         )
 
 

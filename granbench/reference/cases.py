@@ -18,7 +18,7 @@ import numpy as np
 
 from granbench.errors import InputError
 from granbench.reference import inputs, particles, timestep
-from granbench.reference.contacts import ContactLaw, Material
+from granbench.reference.contacts import TANGENTIAL, ContactLaw, Material
 from granbench.reference.simulation import Simulation
 from granbench.reference.walls import PlaneWall
 
@@ -60,9 +60,15 @@ def laws(ctx: dict[str, Any]) -> tuple[ContactLaw, ContactLaw]:
     wall = Material(float(ctx["wall_young"]), float(ctx["wall_poisson"]))
     mu = float(ctx["friction"])
     mu_r = float(ctx.get("rolling_friction", 0.0))
-    pair = ContactLaw.between(model, grain, grain, beta, mu, mu_r, kn=float(ctx["hooke_kn"]))
+    history = ctx.get("tangential_history", "native")
+    history = "total" if history == "native" else history  # LIGGGHTS' form
+    if history not in TANGENTIAL:
+        raise InputError("tangential_history", f"{history!r} is not allowed; allowed: one of "
+                         + ", ".join(TANGENTIAL))
+    pair = ContactLaw.between(model, grain, grain, beta, mu, mu_r, kn=float(ctx["hooke_kn"]),
+                              tangential=history)
     plane = ContactLaw.between(model, grain, wall, beta, mu, mu_r,
-                               kn=float(ctx["hooke_kn_wall"]))
+                               kn=float(ctx["hooke_kn_wall"]), tangential=history)
     return pair, plane
 
 

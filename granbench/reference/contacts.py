@@ -18,6 +18,11 @@ Tangential history (src/tangential_model_history.h):
   Ft = -kt shear; if |Ft| > mu Fn: Ft scaled to mu Fn (no dashpot) and shear = -Ft/kt;
   else Ft -= gamma_t vtr. vtr = vt + en x (cri w_i + crj w_j), cri = r_i - dn/2
   (src/surface_model_default.h); torque_i = -cri en x Ft.
+  ContactLaw.tangential = "incremental" keeps the elastic force instead (YADE's
+  Law2_ScGeom_MindlinPhys_Mindlin): Fs += -kt vtr dt, normal part removed, capped at mu Fn
+  (Fs = the capped force). Both are Mindlin's no-slip spring; they differ when kt(dn) changes
+  under a held displacement: the total form rescales the whole history with kt, the
+  incremental form only the increment (docs/verify-checks.md: 3 % on the oblique impact).
 Rolling epsd2 (src/rolling_model_epsd2.h): wr = w_i - w_j minus its normal part; kr = kt R*^2;
   Mr = Mr_old + kr wr dt, |Mr| capped at mu_r R* Fn; torque_i -= Mr, torque_j += Mr.
   No rolling dashpot (epsd2 has none). The history is not rotated, as in LIGGGHTS.
@@ -33,6 +38,7 @@ import numpy as np
 from granbench.reference.vec import cross_vs, cross_vv, dot
 
 SQRT_5_6 = math.sqrt(5.0 / 6.0)
+TANGENTIAL = ("total", "incremental")
 
 
 @dataclass(frozen=True)
@@ -53,19 +59,25 @@ class ContactLaw:
     rolling_friction: float = 0.0
     kn: float = 0.0  # hooke normal stiffness [N/m]
     kt_ratio: float = 1.0  # hooke kt/kn (LIGGGHTS default 1)
+    # the tangential history: "total" (a displacement times the current kt: LIGGGHTS, LAMMPS)
+    # or "incremental" (the elastic force, grown by kt times each increment: YADE)
+    tangential: str = "total"
 
     @classmethod
     def between(cls, model: str, a: Material, b: Material, damping: float, friction: float,
-                rolling_friction: float = 0.0, kn: float = 0.0) -> ContactLaw:
+                rolling_friction: float = 0.0, kn: float = 0.0, tangential: str = "total"
+                ) -> ContactLaw:
         inv_e = (1 - a.poisson**2) / a.young + (1 - b.poisson**2) / b.young
         inv_g = (2 * (2 - a.poisson) * (1 + a.poisson) / a.young
                  + 2 * (2 - b.poisson) * (1 + b.poisson) / b.young)
         if model not in ("hertz", "hooke"):
             raise ValueError(f"unknown contact model {model!r}")
+        if tangential not in TANGENTIAL:
+            raise ValueError(f"unknown tangential history {tangential!r}")
         if not 0.0 <= damping < 1.0:
             raise ValueError(f"damping ratio {damping!r} outside [0, 1)")
         return cls(model, 1.0 / inv_e, 1.0 / inv_g, float(damping), friction, rolling_friction,
-                   kn)
+                   kn, tangential=tangential)
 
 
 @dataclass
@@ -119,16 +131,21 @@ def contact_forces(law: ContactLaw, dt: float, dn: np.ndarray, en: np.ndarray, v
     np.maximum(fn, 0.0, out=fn)  # no tension: a separating dashpot never pulls
     # tangential relative velocity at the contact point
     vtr = vr - vn * en + cross_vs(en, arm_spin)
-    shear += vtr * dt
-    shear -= dot(shear, en) * en
-    ft = -kt * shear
+    if law.tangential == "incremental":  # shear holds the elastic force [N]
+        shear -= kt * vtr * dt
+        shear -= dot(shear, en) * en
+        ft = shear.copy()
+    else:  # shear holds the displacement [m]
+        shear += vtr * dt
+        shear -= dot(shear, en) * en
+        ft = -kt * shear
     ft_mag = np.sqrt(dot(ft, ft))
     ft_max = (law.friction if friction is None else friction) * fn
     slip = ft_mag > ft_max
     if slip.any():
         ratio = np.divide(ft_max, ft_mag, out=np.ones_like(ft_mag), where=slip)
         ft *= ratio
-        shear *= ratio  # shear = -Ft/kt
+        shear *= ratio  # shear = -Ft/kt (total) or Ft (incremental)
     ft -= np.where(slip, 0.0, gt) * vtr
     force = fn * en + ft
     arm = cross_vv(en, ft)

@@ -41,7 +41,7 @@ SPARSE_SLIP = 16  # dense Coulomb scaling once more than 1/16 of the contacts sl
 def applies(dim: int, pair_law: ContactLaw, wall_laws: Sequence[ContactLaw]) -> bool:
     laws = [pair_law, *wall_laws]
     return dim == 2 and all(w.model == pair_law.model and w.rolling_friction == 0.0
-                            for w in laws)
+                            and w.tangential == "total" for w in laws)
 
 
 def _constants(law: ContactLaw, reff: np.ndarray, meff: np.ndarray

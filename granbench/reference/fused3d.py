@@ -44,7 +44,8 @@ MARGIN = 0.1  # near-list margin as a fraction of the skin
 
 
 def applies(dim: int, pair_law: ContactLaw, wall_laws: Sequence[ContactLaw]) -> bool:
-    return dim == 3 and all(w.model == pair_law.model for w in wall_laws)
+    return dim == 3 and all(w.model == pair_law.model and w.tangential == "total"
+                            for w in (pair_law, *wall_laws))
 
 
 def _rolling(law: ContactLaw, reff: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

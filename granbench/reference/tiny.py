@@ -49,10 +49,12 @@ def contact_one(law: ContactLaw, dt: float, dn: float, en: Vec, vr: Vec, arm_spi
     fn = max(kn * dn - gn * vn, 0.0)  # no tension
     sx, sy, sz = _cross(en, arm_spin)
     vt = (vr[0] - vn * ex + sx, vr[1] - vn * ey + sy, vr[2] - vn * ez + sz)
-    h0, h1, h2 = shear[0] + vt[0] * dt, shear[1] + vt[1] * dt, shear[2] + vt[2] * dt
+    # the history: a displacement [m] (total), or the elastic force [N] (incremental)
+    step = dt if law.tangential == "total" else -kt * dt
+    h0, h1, h2 = shear[0] + vt[0] * step, shear[1] + vt[1] * step, shear[2] + vt[2] * step
     hn = h0 * ex + h1 * ey + h2 * ez
     h0, h1, h2 = h0 - hn * ex, h1 - hn * ey, h2 - hn * ez
-    ft = (-kt * h0, -kt * h1, -kt * h2)
+    ft = (-kt * h0, -kt * h1, -kt * h2) if law.tangential == "total" else (h0, h1, h2)
     ft_mag = math.sqrt(ft[0] ** 2 + ft[1] ** 2 + ft[2] ** 2)
     ft_max = law.friction * fn
     if ft_mag > ft_max:

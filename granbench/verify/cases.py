@@ -45,6 +45,11 @@ class ImpactParams:
                                      "by 10 steps at least", lo=1e-5, hi=0.1)
     char_velocity_m_s: float = param(0.0, "hooke: speed at which kn matches Hertz (0 = the "
                                      "impact speed)", unit="m/s", lo=0.0, hi=1e3)
+    tangential_history: str = param("native", "Mindlin no-slip history: the engine's own, a "
+                                    "displacement times the current kt (total: LIGGGHTS, "
+                                    "LAMMPS) or the elastic force grown increment by "
+                                    "increment (incremental: YADE)",
+                                    choices=("native", "total", "incremental"))
 
     def check(self) -> None:
         if self.geometry == "pair" and self.tangential_speed_m_s > 0:
@@ -122,7 +127,7 @@ def impact_context(p: ImpactParams) -> dict[str, Any]:
     n = 2 if p.geometry == "pair" else 1
     ke0 = 0.5 * m * (p.speed_m_s**2 + p.tangential_speed_m_s**2) * n
     span = 10 * r + (p.speed_m_s + p.tangential_speed_m_s) * t_end * 2
-    return {
+    ctx = {
         "case": "impact", **contract.words("free", ("particles",)), "geometry": p.geometry,
         "model": p.model, "natoms": n,
         "radius": r, "density": p.density_kg_m3, "young": p.young_pa, "poisson": p.poisson,
@@ -140,6 +145,9 @@ def impact_context(p: ImpactParams) -> dict[str, Any]:
         "box_hi": [span, span, span],
         "seed": SEED,
     }
+    if p.tangential_history != "native":  # only then: the engine's own needs no key
+        ctx["tangential_history"] = p.tangential_history
+    return ctx
 
 
 def incline_context(p: InclineParams) -> dict[str, Any]:

@@ -109,7 +109,7 @@ def _target(row: Row) -> str:
     return f"= {_num(row.expected)} +-{tol}"  # equal, and agree (the other engine's value)
 
 
-COLUMNS = (("case", 30), ("quantity", 18), ("engine", 22), ("check", 11), ("value", 12),
+COLUMNS = (("case", 30), ("quantity", 18), ("engine", 30), ("check", 11), ("value", 12),
            ("test", 24), ("rel.err", 9))
 
 
@@ -123,7 +123,7 @@ def line(row: Row) -> str:
     """One printed row. A one-sided check shows its limit and no relative error."""
     engine = f"{row.engine} vs {row.against}" if row.check == AGREE else row.engine
     rel = "-" if row.check in ONE_SIDED else _num(row.rel_error)
-    cells = (f"{row.case:30s}", f"{row.quantity:18s}", f"{engine:22s}", f"{row.check:11s}",
+    cells = (f"{row.case:30s}", f"{row.quantity:18s}", f"{engine:30s}", f"{row.check:11s}",
              f"{_num(row.value):>12s}", f"{_target(row):24s}", f"{rel:>9s}")
     return " ".join(cells) + f"  {'yes' if row.passed else 'NO'}" + (
         f"  ({row.note})" if row.note else "")

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -233,14 +233,20 @@ def check_rows(item: Item, engine: str, measured: dict[str, float], note: str) -
     return rows
 
 
-def agree_rows(item: Item, measured: dict[str, dict[str, float]], notes: dict[str, str]
-               ) -> list[Row]:
+def agree_rows(item: Item, measured: dict[str, dict[str, float]], notes: dict[str, str],
+               history: dict[str, str] | None = None) -> list[Row]:
     """Per engine pair and agree quantity of an item: the two values within AGREE_TOL.
-    `measured` maps engine -> its quantities ({} when its run failed, with `notes[engine]`)."""
+    `measured` maps engine -> its quantities ({} when its run failed, with `notes[engine]`).
+    `history` maps engine -> its tangential history: only engines that keep the same one are
+    compared (the total and incremental Mindlin springs are different laws: 3 % apart on
+    the oblique impact, granbench.reference.contacts)."""
     rows: list[Row] = []
     engines = sorted(measured)
+    history = history or {}
     for i, a in enumerate(engines):
         for b in engines[i + 1:]:
+            if history.get(a, "total") != history.get(b, "total"):
+                continue
             for q in item.agree:
                 va, vb = measured[a].get(q), measured[b].get(q)
                 if va is None or vb is None:
@@ -277,8 +283,24 @@ def run_suite(engines: Iterable[Engine], workdir: Path, names: Iterable[str] | N
             runs[item.name][engine.name], notes[item.name][engine.name] = measured, note
             for row in check_rows(item, engine.name, measured, note):
                 emit(row)
+    engines = list(engines)
+    history = {e.name: e.descriptor.tangential_history[0] for e in engines}
     for item in items:
-        if item.agree:
-            for row in agree_rows(item, runs[item.name], notes[item.name]):
-                emit(row)
+        if not item.agree:
+            continue
+        if isinstance(item.params, ImpactParams):
+            # an engine that keeps more than one history (the reference DEM) runs once more
+            # in each other engine's, so that every engine has a partner on its own law
+            for e in engines:
+                for h in sorted(set(history.values()) - {history[e.name]}):
+                    if h not in e.descriptor.tangential_history:
+                        continue
+                    label = f"{e.name}/{h}"
+                    twin = replace(item, params=replace(item.params, tangential_history=h))
+                    measured, note = _measure_run(e, twin, workdir / e.name / f"{item.name}-{h}",
+                                                  300.0)
+                    runs[item.name][label], notes[item.name][label] = measured, note
+                    history[label] = h
+        for row in agree_rows(item, runs[item.name], notes[item.name], history):
+            emit(row)
     return rows
