@@ -222,19 +222,24 @@ def cmd_verify(args) -> int:
 
     rows = suite.run_suite(engines, workdir, args.case, on_row=show)
     # Rows against an analytic answer set the exit status. Engine-against-engine rows (no
-    # analytic answer) are measurements reported beside them: YADE's no-slip oblique impact
-    # is 3.0 % off LIGGGHTS and the reference in spin (1.4-1.9 % in rebound), an open
-    # difference of its tangential law that the suite shows rather than hides.
-    analytic = [r for r in rows if r.check != checks.AGREE]
+    # analytic answer) are measurements reported beside them: agree for engines on the same
+    # Mindlin no-slip history, law_gap (never judged) across the total and incremental ones,
+    # 3.0 % apart in spin on the sticking oblique impact (docs/verify-checks.md).
+    analytic = [r for r in rows if r.check not in checks.ACROSS]
     agree = [r for r in rows if r.check == checks.AGREE]
+    gaps = [r for r in rows if r.check == checks.LAW_GAP]
     failed = [r for r in analytic if not r.passed]
     if len(engines) < 2 and any(suite.item(n).agree for n in {r.case for r in rows}):
         print("agree rows (engines against each other, no analytic answer) need two engines")
     if agree:
-        off = sorted({f"{r.engine}/{r.against}" for r in agree if not r.passed})
+        off = sorted({f"{r.engine} vs {r.against}" for r in agree if not r.passed})
         print(f"engine agreement (reported, not in the exit status): "
               f"{sum(r.passed for r in agree)}/{len(agree)} rows within 1 %"
               + (f"; apart: {', '.join(off)}" if off else ""))
+    if gaps:
+        print(f"across the two Mindlin histories (different laws, reported only): "
+              f"{len(gaps)} rows, {100 * min(r.rel_error for r in gaps):.1f}-"
+              f"{100 * max(r.rel_error for r in gaps):.1f} % apart")
     print(f"{len(analytic) - len(failed)}/{len(analytic)} analytic checks passed; runs in "
           f"{workdir}")
     if args.json:

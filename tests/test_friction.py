@@ -159,18 +159,38 @@ def test_halving_the_speed_is_checked_against_the_interval(tmp_path):
     assert all(r["test"] == "paired" and r["pairs"] == 6 for r in moved)
     assert all(r["verdict"] == "moved" and not r["within"] for r in moved)
     assert all(r["lo"] < 0.05 < r["hi"] for r in moved)
-    # two noisy slow packings: no change is detected, but none is ruled out either. A check
-    # that called this quasi-static could never fail for want of data.
-    few = synthetic(tmp_path / "few", packings=2, speed=0.05, jitter=0.02).table("drag")
-    weak = friction.speed_check(fast, few)
-    assert all(r["pairs"] == 2 for r in weak)
-    assert all(r["verdict"] == "inconclusive" for r in weak if r["lo"] < 0 < r["hi"])
-    assert sum(r["verdict"] == "inconclusive" for r in weak) >= 6
-    assert all(r["bound"] >= r["half_width"] for r in weak if r["verdict"] == "inconclusive")
     # a slower study on other packings is compared unpaired (Welch)
     other = synthetic(tmp_path / "other", speed=0.05, shift=0.05, jitter=0.005).table("drag")
     welch = friction.speed_check(fast, other.assign(seed=other.seed + 100))
     assert all(r["test"] == "welch" and r["lo"] < 0.05 < r["hi"] for r in welch)
+
+
+def test_the_speed_verdict_is_an_equivalence_test(tmp_path):
+    """Noise that leaves the 90 % interval inside the 0.01 margin shows `within`, also when
+    the small change is significant; two noisy packings are `inconclusive`; a change beyond
+    the margin is `moved`, never `within`."""
+    fast = synthetic(tmp_path / "fast").table("drag")
+    # 6 pairs, paired noise 0.002 and a real but small change of 0.003
+    small = friction.speed_check(fast, synthetic(tmp_path / "small", speed=0.05, shift=0.003,
+                                                 jitter=0.002).table("drag"))
+    assert all(r["verdict"] == "within" for r in small)
+    assert any(r["lo"] > 0 for r in small)  # significant, still within: equivalence wins
+    assert all(r["hi90"] < friction.SPEED_MARGIN_MU for r in small)
+    # 2 pairs and noise 0.02: neither shown nor excluded, and the count it would take is said
+    few = friction.speed_check(fast, synthetic(tmp_path / "few", packings=2, speed=0.05,
+                                               jitter=0.02).table("drag"))
+    assert all(r["pairs"] == 2 for r in few)
+    assert sum(r["verdict"] == "inconclusive" for r in few) >= 6
+    assert all(r["pairs_needed"] is None or r["pairs_needed"] > 2 for r in few
+               if r["verdict"] == "inconclusive")
+    # a change of 0.02 (twice the margin) with little noise: moved, and no count would help
+    big = friction.speed_check(fast, synthetic(tmp_path / "big", speed=0.05, shift=0.02,
+                                               jitter=0.002).table("drag"))
+    assert all(r["verdict"] == "moved" and r["pairs_needed"] is None for r in big)
+    # a wider margin declared in advance turns the same data into `within`
+    assert all(r["verdict"] == "within" for r in friction.speed_check(
+        fast, synthetic(tmp_path / "big2", speed=0.05, shift=0.02, jitter=0.002)
+        .table("drag"), margin=0.05))
 
 
 def test_cli_findings_of_a_drag_study_with_the_slower_one(tmp_path, capsys):

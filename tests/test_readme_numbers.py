@@ -58,11 +58,11 @@ def _drag() -> list[str]:
 def _speed(rows: list[dict]) -> list[str]:
     verdicts = {r["verdict"] for r in rows}
     word = "inconclusive" if verdicts == {"inconclusive"} else "|".join(sorted(verdicts))
-    ranges = ", ".join(f"[{r['lo']:.2g}, {r['hi']:.2g}]" for r in rows)
+    ranges = "95 % paired intervals " + ", ".join(f"[{r['lo']:.2g}, {r['hi']:.2g}]" for r in rows)
     return [", ".join(f"{r['difference']:+.3f} at {'P* ' if i == 0 else ''}{r['p_star']:g}"
                       for i, r in enumerate(rows[:-1]))
             + f" and {rows[-1]['difference']:+.3f} at {rows[-1]['p_star']:g}",
-            f"({ranges})", f"({word};"]
+            f"({ranges})", f"all three are {word}" if len(rows) == 3 else f"are {word}"]
 
 
 def _fig3a() -> list[str]:

@@ -188,16 +188,18 @@ def test_blow_up_is_classified_unstable():
                                          "non-finite"))
 
 
+@pytest.mark.parametrize("history", ["total", "incremental"])
 @pytest.mark.parametrize("model", ["hertz", "hooke"])
-def test_scalar_contact_law_matches_vectorised(model):
+def test_scalar_contact_law_matches_vectorised(model, history):
     """granbench.reference.tiny writes the law again on floats (for 1-2 particle systems):
-    random contacts, sticking and sliding, with rolling friction, must agree to 1e-12."""
+    random contacts, sticking and sliding, with rolling friction, must agree to 1e-12, on
+    either tangential history (a displacement, or the elastic force)."""
     from granbench.reference.contacts import contact_forces
     from granbench.reference.tiny import contact_one
 
     rng = np.random.default_rng(10037)
     law = ContactLaw.between(model, MAT, Material(2 * E, 0.3), 0.4, 0.3, rolling_friction=0.1,
-                             kn=300.0)
+                             kn=300.0, tangential=history)
     m = 64
     dn = rng.uniform(1e-8, 1e-5, m)
     en = rng.normal(size=(3, m))
@@ -206,7 +208,8 @@ def test_scalar_contact_law_matches_vectorised(model):
     arm_spin = rng.normal(0, 0.05, (3, m))
     spin = rng.normal(0, 50.0, (3, m))
     reff, meff = rng.uniform(2e-4, 1e-3, m), rng.uniform(1e-6, 1e-5, m)
-    shear = rng.normal(0, 1e-6, (3, m))
+    # a history of either kind about as often beyond the Coulomb cap as within it
+    shear = rng.normal(0, 1e-6 if history == "total" else 3e-4, (3, m))
     roll = rng.normal(0, 1e-9, (3, m))
     vs, vroll = shear.copy(), roll.copy()
     res = contact_forces(law, 1e-6, dn, en, vr, arm_spin, reff, meff, vs, spin, vroll)

@@ -9,6 +9,7 @@ from granbench.cli import main
 from granbench.verify import suite
 from granbench.verify.checks import (
     AGREE,
+    LAW_GAP,
     DRIFT,
     EQUAL,
     KINDS,
@@ -134,11 +135,44 @@ def test_agree_rows_pair_engines_on_the_same_tangential_history():
     history = {"liggghts": "total", "reference": "total", "yade": "incremental",
                "reference/incremental": "incremental"}
     rows = suite.agree_rows(item, measured, {e: "" for e in measured}, history)
-    pairs = {(r.engine, r.against) for r in rows}
-    assert pairs == {("liggghts", "reference"), ("reference/incremental", "yade")}
-    assert all(r.passed for r in rows)
+    agree = {(r.engine, r.against) for r in rows if r.check == AGREE}
+    assert agree == {("liggghts", "reference"), ("reference/incremental", "yade")}
+    assert all(r.passed for r in rows if r.check == AGREE)
+    # the two pairs of engines (not twin runs) across the laws: their gap, never judged
+    gaps = [r for r in rows if r.check == LAW_GAP]
+    assert len(gaps) == 2 * 2 and all(r.note.endswith("Mindlin history") for r in gaps)
+    by = {(r.engine, r.against, r.quantity): r for r in gaps}
+    assert by[("liggghts", "yade", "omega_r")].rel_error == pytest.approx(0.0300, abs=2e-4)
+    assert "  info  (total vs incremental" in line(by[("liggghts", "yade", "omega_r")])
     # the same values on one law (no history given) fail across the formulations
     assert not all(r.passed for r in suite.agree_rows(item, measured, {e: "" for e in measured}))
+
+
+def test_an_engine_with_two_histories_partners_the_others(monkeypatch, tmp_path):
+    """run_suite runs the reference (which keeps either history) once more in YADE's, and
+    pairs every engine with those on its own law; the measurement is stubbed (no engine):
+    spin 0.163 on the total history, 0.158 on the incremental one."""
+    from granbench.engines import get_engine
+
+    asked = []
+
+    def fake(engine, item, rundir, timeout_s):
+        h = item.params.tangential_history
+        asked.append((engine.name, h))
+        own = engine.descriptor.tangential_history[0] if h == "native" else h
+        v = 0.163 if own == "total" else 0.158
+        return {"omega_r": v, "vt_out": v, "restitution": 0.98}, ""
+
+    monkeypatch.setattr(suite, "_measure_run", fake)
+    engines = (get_engine(n) for n in ("liggghts", "yade", "reference"))  # a generator
+    rows = suite.run_suite(engines, tmp_path, ["co4-tan0.2"])
+    assert ("reference", "incremental") in asked
+    assert ("liggghts", "incremental") not in asked and ("yade", "total") not in asked
+    agree = {(r.engine, r.against) for r in rows if r.check == AGREE}
+    assert agree == {("liggghts", "reference"), ("reference/incremental", "yade")}
+    assert all(r.passed for r in rows if r.check == AGREE)
+    gaps = {(r.engine, r.against) for r in rows if r.check == LAW_GAP}
+    assert ("liggghts", "yade") in gaps and ("reference", "yade") in gaps
 
 
 def test_engines_declare_the_tangential_history_they_keep():

@@ -23,8 +23,9 @@ writes faults.json with the counts (engines left running, records lost, tracebac
 overstep: the small tilt and slider scenes at 1-4x the default time step: status, outcome and
 resting kinetic energy (default engine LIGGGHTS, minutes); adds `overstep` to stability.json.
 report: one HTML page (index.html) over every result file in --results (default
-bench/results), with a CSV per table and its PNGs, in --out (default results/bench-report/,
-outside what the repository keeps: the page is rebuilt from the results, never committed).
+bench/results), with a CSV per table and its PNGs, in --out (default results/bench-report/
+for bench/results, outside what the repository keeps: the page is rebuilt from the results,
+never committed; <results>/report for any other --results).
 --quick is the smallest configuration (seconds per engine; --scene: under a minute).
 """
 
@@ -60,7 +61,7 @@ def parser() -> argparse.ArgumentParser:
                     help="engine to run (repeatable; default: every installed one)")
     ap.add_argument("--out", type=Path, default=None,
                     help="results directory (report: the report's directory; default "
-                    "results/bench-report)")
+                    "results/bench-report, or <results>/report)")
     ap.add_argument("--results", type=Path, default=DEFAULT_OUT,
                     help="report: the results directory to read")
     ap.add_argument("--work", type=Path, default=None,
@@ -156,7 +157,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "report":
             from granbench.bench import html_report
 
-            for path in html_report.build(args.results, args.out or REPORT_OUT):
+            # the repository's results report to results/bench-report (not kept); any other
+            # results directory gets its own report beside it
+            default = REPORT_OUT if args.results == DEFAULT_OUT else args.results / "report"
+            for path in html_report.build(args.results, args.out or default):
                 log(str(path))
             return 0
         args.out = args.out or DEFAULT_OUT

@@ -33,6 +33,9 @@ from granbench.runner import ProcessOutcome, RunStatus, classify, execute, tail
 
 MAX_PROCS = 1024  # processes (MPI ranks) or threads per run
 
+TANGENTIAL_HISTORIES = ("total", "incremental")  # granbench.reference.contacts
+
+
 @dataclass(frozen=True)
 class Descriptor:
     """What an external engine is: read from engines/<name>.toml."""
@@ -54,6 +57,10 @@ class Descriptor:
     @classmethod
     def load(cls, name: str) -> Descriptor:
         data = tomllib.loads((descriptors_dir() / f"{name}.toml").read_text())
+        kept = tuple(data.get("tangential_history", ("total",)))
+        if not kept or not set(kept) <= set(TANGENTIAL_HISTORIES):
+            raise ValueError(f"engines/{name}.toml: tangential_history {list(kept)!r}; allowed: "
+                             "a non-empty list of " + ", ".join(TANGENTIAL_HISTORIES))
         known = {"name", "order", "summary", "apt_package", "binary", "install", "serial",
                  "parallel", "deck_name", "template_ext", "tangential_history"}
         return cls(
@@ -63,7 +70,7 @@ class Descriptor:
             parallel=tuple(data.get("parallel", ())), deck_name=data["deck_name"],
             template_ext=data["template_ext"],
             extra={k: v for k, v in data.items() if k not in known},
-            tangential_history=tuple(data.get("tangential_history", ("total",))),
+            tangential_history=kept,
         )
 
 

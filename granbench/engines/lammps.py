@@ -15,7 +15,9 @@ and `fix wall/gran granular` (one pair_coeff per pair of types, see `pair_coeffs
   tangential -> `mindlin NULL` (k_t = 8 G* a) for particle pairs; the wall fix's NULL is wrong,
             so it gets 8 G* explicitly. Tangential damping x_gammat = sqrt(4 G*/E*), which makes
             x_gammat gamma_n LIGGGHTS' 2 sqrt(5/6) beta sqrt(8 G* a m*). hooke: linear_history
-            k_t = k_n, x_gammat = 1 (LIGGGHTS' hooke).
+            k_t = k_n, x_gammat = 1 (LIGGGHTS' hooke). `tangential_history = "incremental"`
+            (verification only) gives `mindlin/force`: the force, not the displacement, is
+            kept and grown by k_t per increment (YADE's history).
   no tension -> `limit_damping`.
   rolling epsd2 -> `rolling sds k_roll 0 mu_r`: the torque k_roll R*^2 theta, capped at
             mu_r R* F_n, is epsd2's with its spring k_t R*^2, except that k_roll is a constant
@@ -126,11 +128,13 @@ def pair_coeffs(ctx: dict[str, Any], a_pair: float, a_wall: float, ntypes: int
                 "kroll": ctx["hooke_kn_wall"]}
     else:
         damping = tsuji_keyword(math.sqrt(5.0) * beta)
+        # the total history (LIGGGHTS') is `mindlin`; `mindlin/force` keeps the force (YADE's)
+        law = "mindlin/force" if ctx.get("tangential_history") == "incremental" else "mindlin"
         pair = {"normal": "hertz/material", "stiffness": float(ctx["young"]), "damping": damping,
-                "tangential": "mindlin", "kt": "NULL", "xgammat": math.sqrt(4.0 * g_p / e_p),
+                "tangential": law, "kt": "NULL", "xgammat": math.sqrt(4.0 * g_p / e_p),
                 "kroll": 8.0 * g_p * a_pair}
         wall = {"normal": "hertz/material", "stiffness": 2.0 * (1.0 - nu) * e_w,
-                "damping": damping, "poisson": nu, "tangential": "mindlin", "kt": 8.0 * g_w,
+                "damping": damping, "poisson": nu, "tangential": law, "kt": 8.0 * g_w,
                 "xgammat": math.sqrt(4.0 * g_w / e_w), "kroll": 8.0 * g_w * a_wall}
     wall["friction"] = mu
     rows = []

@@ -18,8 +18,9 @@ Tangential history (src/tangential_model_history.h):
   Ft = -kt shear; if |Ft| > mu Fn: Ft scaled to mu Fn (no dashpot) and shear = -Ft/kt;
   else Ft -= gamma_t vtr. vtr = vt + en x (cri w_i + crj w_j), cri = r_i - dn/2
   (src/surface_model_default.h); torque_i = -cri en x Ft.
-  ContactLaw.tangential = "incremental" keeps the elastic force instead (YADE's
-  Law2_ScGeom_MindlinPhys_Mindlin): Fs += -kt vtr dt, normal part removed, capped at mu Fn
+  ContactLaw.tangential = "incremental" keeps the elastic force instead (the history of
+  YADE's Law2_ScGeom_MindlinPhys_Mindlin and LAMMPS' mindlin/force; the cap, dashpot and
+  projection stay LIGGGHTS'): Fs += -kt vtr dt, normal part removed, capped at mu Fn
   (Fs = the capped force). Both are Mindlin's no-slip spring; they differ when kt(dn) changes
   under a held displacement: the total form rescales the whole history with kt, the
   incremental form only the increment (docs/verify-checks.md: 3 % on the oblique impact).

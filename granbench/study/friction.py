@@ -22,6 +22,10 @@ from granbench.study.analysis import peak_log_p, t_interval
 from granbench.study.text import num
 
 PAPER = {"p_star_s": 0.6}
+# The quasi-static margin, fixed in advance: halving the speed may move mu by less than this.
+# 0.01 is under a third of the shallowest side of the measured minimum (mu at P* 0.05 is
+# 0.035 above the lowest mean), so a speed effect within it cannot make or unmake the minimum.
+SPEED_MARGIN_MU = 0.01
 STEADY = "steady"
 CURVE_COLUMNS = ["p_star", "n", "undecided", "failed", "mu_mean", "mu_spread", "mu_lo", "mu_hi",
                  "mu_min", "mu_max"]
@@ -203,16 +207,19 @@ def transient(table: pd.DataFrame, tol: float = 0.1, smooth_d: int = 3, hold_d: 
     return rows
 
 
-def speed_check(fast: pd.DataFrame, slow: pd.DataFrame) -> list[dict[str, Any]]:
+def speed_check(fast: pd.DataFrame, slow: pd.DataFrame, margin: float = SPEED_MARGIN_MU
+                ) -> list[dict[str, Any]]:
     """Per P* in both studies: mu at the study's speed and at the slower one, and their
     difference with a 95 % interval: paired over the packings both have (the same bed under
     the same plate path, so the bed's own undulation cancels), Welch's otherwise.
 
-    `verdict` is an equivalence test, so that a check on two packings cannot pass for want of
-    data: `within` (quasi-static shown) when the whole interval of the difference lies inside
-    +- the half-width of mu's own interval at the study's speed; `moved` when it excludes 0;
-    `inconclusive` otherwise. `bound` is the largest change the data leave possible
-    (max |lo|, |hi|): the margin they could have shown."""
+    `verdict` is an equivalence test (two one-sided tests at 5 %: the 90 % interval of the
+    difference inside +- `margin`), so that a check on two packings cannot pass for want of
+    data: `within` (quasi-static shown; it wins over a significant but smaller change),
+    `moved` when the 95 % interval excludes 0, `inconclusive` otherwise. `bound` is the
+    largest change the 90 % interval leaves possible: the smallest margin the data could have
+    shown. `pairs_needed` is how many packings in both would show `within` at this paired
+    spread and mean difference (None when no number would: |difference| >= margin)."""
     a = mu_curve(fast)
     ga, gb = steady(fast), steady(slow)
     rows = []
@@ -221,34 +228,50 @@ def speed_check(fast: pd.DataFrame, slow: pd.DataFrame) -> list[dict[str, Any]]:
         y = gb[gb.p_star == p].groupby("seed").mu.mean()
         both = sorted(set(x.index) & set(y.index))
         ra = a[a.p_star == p].iloc[0]
-        lo = hi = math.nan
+        lo = hi = lo90 = hi90 = math.nan
+        needed = None
         if len(both) >= 2:
             diff_per = y[both].to_numpy() - x[both].to_numpy()
             diff = float(diff_per.mean())
             lo, hi = t_interval(diff_per)
+            lo90, hi90 = t_interval(diff_per, 0.90)
+            needed = _pairs_needed(diff, float(diff_per.std(ddof=1)), margin)
             kind = "paired"
         else:
             diff = float(y.mean() - x.mean())
             kind = "welch"
             if len(x) > 1 and len(y) > 1:
-                ci = stats.ttest_ind(y, x, equal_var=False).confidence_interval(0.95)
-                lo, hi = float(ci.low), float(ci.high)
-        half = float(0.5 * (ra.mu_hi - ra.mu_lo))
-        verdict = _verdict(lo, hi, half)
+                test = stats.ttest_ind(y, x, equal_var=False)
+                ci, ci90 = test.confidence_interval(0.95), test.confidence_interval(0.90)
+                lo, hi, lo90, hi90 = (float(ci.low), float(ci.high), float(ci90.low),
+                                      float(ci90.high))
+        verdict = _verdict(lo, hi, lo90, hi90, margin)
         rows.append({"p_star": float(p), "mu": float(ra.mu_mean), "n": int(len(x)),
                      "mu_slow": float(y.mean()), "n_slow": int(len(y)), "test": kind,
                      "pairs": len(both), "difference": diff, "lo": lo, "hi": hi,
-                     "half_width": half, "bound": max(abs(lo), abs(hi)),
+                     "lo90": lo90, "hi90": hi90, "margin": margin,
+                     "bound": max(abs(lo90), abs(hi90)), "pairs_needed": needed,
                      "verdict": verdict, "within": verdict == "within"})
     return rows
 
 
-def _verdict(lo: float, hi: float, margin: float) -> str:
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        return "inconclusive"
-    if lo > 0.0 or hi < 0.0:
+def _verdict(lo: float, hi: float, lo90: float, hi90: float, margin: float) -> str:
+    if math.isfinite(lo90) and math.isfinite(hi90) and -margin < lo90 and hi90 < margin:
+        return "within"
+    if math.isfinite(lo) and math.isfinite(hi) and (lo > 0.0 or hi < 0.0):
         return "moved"
-    return "within" if math.isfinite(margin) and -margin < lo and hi < margin else "inconclusive"
+    return "inconclusive"
+
+
+def _pairs_needed(diff: float, spread: float, margin: float, most: int = 200) -> int | None:
+    """The fewest pairs whose 90 % interval around `diff` at paired standard deviation
+    `spread` lies inside +- margin."""
+    if abs(diff) >= margin or not math.isfinite(spread):
+        return None
+    for n in range(2, most + 1):
+        if abs(diff) + stats.t.ppf(0.95, n - 1) * spread / math.sqrt(n) < margin:
+            return n
+    return None
 
 
 def drag_findings(runs: pd.DataFrame, diameter_m: float, slower: pd.DataFrame | None = None,
@@ -343,13 +366,19 @@ def drag_lines(f: dict[str, Any]) -> list[str]:
                    f" d ({r['runs']} runs)")
     s = f.get("speed")
     if s:
+        m = s["rows"][0]["margin"] if s["rows"] else SPEED_MARGIN_MU
         out.append(f"speed halved to {num(s['slower_sqrt_gd'])} sqrt(g d): quasi-static "
-                   "(within) if the 95 % interval of the change lies inside +- the half-width of "
-                   "mu's interval, moved if it excludes 0, else inconclusive:")
+                   f"(within) if the 90 % interval of the change lies inside +-{m:g} (two "
+                   "one-sided tests), moved if the 95 % interval excludes 0, else "
+                   "inconclusive:")
         for r in s["rows"]:
+            need = r["pairs_needed"]
             out.append(f"  P* {r['p_star']:g}: {num(r['mu'])} -> {num(r['mu_slow'])} "
-                       f"({r['difference']:+.3f} [{num(r['lo'])}, {num(r['hi'])}] {r['test']}, "
-                       f"{r['pairs']} packings in both; interval of mu +-"
-                       f"{num(r['half_width'])}): {r['verdict'].upper()}, the change bounded "
-                       f"by +-{num(r['bound'])}")
+                       f"({r['difference']:+.3f}, 95 % [{num(r['lo'])}, {num(r['hi'])}], 90 % "
+                       f"[{num(r['lo90'])}, {num(r['hi90'])}] {r['test']}, {r['pairs']} "
+                       f"packings in both): {r['verdict'].upper()}"
+                       + ("" if r["verdict"] == "within" else
+                          f"; about {need} packings in both would show it if this spread "
+                          "and difference held" if need else "; the difference itself is "
+                          "beyond the margin"))
     return out

@@ -9,7 +9,9 @@ an equality that passed:
   (1 - tolerance); printed ``value <= limit`` with no relative error (a bound row has none);
 - ``drift``: a conserved quantity's largest relative change, value <= tolerance;
 - ``agree``: two engines' values of a quantity with no analytic answer agree within
-  ``tolerance``, relative to their mean magnitude (a row per engine pair).
+  ``tolerance``, relative to their mean magnitude (a row per pair of engines on one law);
+- ``law_gap``: the same difference between two engines on different laws (the total and
+  incremental Mindlin histories): reported, never judged (printed ``info``).
 """
 
 from __future__ import annotations
@@ -18,7 +20,9 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 EQUAL, UPPER, LOWER, DRIFT, AGREE = "equal", "upper_bound", "lower_bound", "drift", "agree"
-KINDS = (EQUAL, UPPER, LOWER, DRIFT, AGREE)
+LAW_GAP = "law_gap"
+KINDS = (EQUAL, UPPER, LOWER, DRIFT, AGREE, LAW_GAP)
+ACROSS = (AGREE, LAW_GAP)  # rows made across engines, not per run
 ONE_SIDED = (UPPER, LOWER, DRIFT)  # no relative error: only the side of the limit counts
 
 
@@ -31,8 +35,9 @@ class Check:
     tolerance_kind: str = "rel"  # equal only: "rel" or "abs"
 
     def __post_init__(self) -> None:
-        if self.check not in KINDS[:-1]:  # agree rows are made across engines, not per run
-            raise ValueError(f"check {self.check!r}: expected one of {KINDS[:-1]}")
+        per_run = tuple(k for k in KINDS if k not in ACROSS)
+        if self.check not in per_run:
+            raise ValueError(f"check {self.check!r}: expected one of {per_run}")
         if self.tolerance_kind not in ("rel", "abs"):
             raise ValueError(f"tolerance_kind {self.tolerance_kind!r}: expected rel or abs")
 
@@ -58,8 +63,8 @@ class Row:
             raise ValueError(f"check {self.check!r}: expected one of {KINDS}")
         if self.check in ONE_SIDED and self.rel_error is not None:
             raise ValueError(f"a {self.check} row has no relative error")
-        if self.check == AGREE and not self.against:
-            raise ValueError("an agree row names the engine it is compared with")
+        if self.check in ACROSS and not self.against:
+            raise ValueError(f"an {self.check} row names the engine it is compared with")
 
     def as_json(self) -> dict:
         return asdict(self)
@@ -105,6 +110,8 @@ def _target(row: Row) -> str:
         return f">= {_num(row.limit)}"
     if row.check == DRIFT:
         return f"<= {row.tolerance:.3g}"
+    if row.check == LAW_GAP:
+        return f"vs {_num(row.expected)} (other law)"
     tol = f"{100 * row.tolerance:.3g} %" if row.tolerance_kind == "rel" else f"{row.tolerance:g}"
     return f"= {_num(row.expected)} +-{tol}"  # equal, and agree (the other engine's value)
 
@@ -121,9 +128,10 @@ def header() -> str:
 
 def line(row: Row) -> str:
     """One printed row. A one-sided check shows its limit and no relative error."""
-    engine = f"{row.engine} vs {row.against}" if row.check == AGREE else row.engine
+    engine = f"{row.engine} vs {row.against}" if row.check in ACROSS else row.engine
     rel = "-" if row.check in ONE_SIDED else _num(row.rel_error)
     cells = (f"{row.case:30s}", f"{row.quantity:18s}", f"{engine:30s}", f"{row.check:11s}",
              f"{_num(row.value):>12s}", f"{_target(row):24s}", f"{rel:>9s}")
-    return " ".join(cells) + f"  {'yes' if row.passed else 'NO'}" + (
+    verdict = "info" if row.check == LAW_GAP else ("yes" if row.passed else "NO")
+    return " ".join(cells) + f"  {verdict}" + (
         f"  ({row.note})" if row.note else "")

@@ -42,6 +42,7 @@ from granbench.verify.cases import (
 from granbench.verify.checks import (
     AGREE,
     DRIFT,
+    LAW_GAP,
     UPPER,
     Check,
     Row,
@@ -69,6 +70,7 @@ ALUMINA = dict(radius_m=0.0025, young_pa=3.8e11, poisson=0.23, density_kg_m3=400
 OBLIQUE_MU, OBLIQUE_E, OBLIQUE_VN = 0.092, 0.98, 3.9
 HOLD_RATIO = 0.01  # a body that holds ends slower than 1 % of the free-sliding speed
 AGREE_TOL = 0.01  # engines on a law with no analytic answer: within 1 % of each other
+TWIN = "/"  # the label of an engine run in another history than its own: engine/history
 
 
 def _elastic(p: ImpactParams) -> tuple[Check, ...]:
@@ -238,14 +240,24 @@ def agree_rows(item: Item, measured: dict[str, dict[str, float]], notes: dict[st
     """Per engine pair and agree quantity of an item: the two values within AGREE_TOL.
     `measured` maps engine -> its quantities ({} when its run failed, with `notes[engine]`).
     `history` maps engine -> its tangential history: only engines that keep the same one are
-    compared (the total and incremental Mindlin springs are different laws: 3 % apart on
-    the oblique impact, granbench.reference.contacts)."""
+    held to AGREE_TOL; a pair on different ones (the total and incremental Mindlin springs
+    are different laws: 3 % apart on the oblique impact, granbench.reference.contacts) gets a
+    law_gap row, reported and never judged."""
     rows: list[Row] = []
     engines = sorted(measured)
     history = history or {}
     for i, a in enumerate(engines):
         for b in engines[i + 1:]:
-            if history.get(a, "total") != history.get(b, "total"):
+            ha, hb = history.get(a, "total"), history.get(b, "total")
+            if ha != hb:
+                if TWIN in a or TWIN in b:  # a twin run is a partner on its law, no more
+                    continue
+                for q in item.agree:
+                    va, vb = measured[a].get(q), measured[b].get(q)
+                    if va is not None and vb is not None:
+                        rows.append(Row(item.name, q, a, LAW_GAP, va, vb, None,
+                                        agreement(va, vb, AGREE_TOL)[0], True, AGREE_TOL,
+                                        against=b, note=f"{ha} vs {hb} Mindlin history"))
                 continue
             for q in item.agree:
                 va, vb = measured[a].get(q), measured[b].get(q)
@@ -263,8 +275,11 @@ def agree_rows(item: Item, measured: dict[str, dict[str, float]], notes: dict[st
 
 def run_suite(engines: Iterable[Engine], workdir: Path, names: Iterable[str] | None = None,
               on_row: Callable[[Row], None] | None = None) -> list[Row]:
-    """Every selected item on every engine, then the agree rows of every engine pair (none
-    with a single engine)."""
+    """Every selected item on every engine, then the rows across engines: agree for each pair
+    on the same Mindlin history, law_gap for pairs on different ones (none with a single
+    engine). An engine that keeps more than one history runs the items with agree
+    quantities once more in each other engine's (label `engine/history`)."""
+    engines = list(engines)
     wanted = set(names) if names else None
     items = [i for i in ITEMS if not wanted or i.name in wanted]
     rows: list[Row] = []
@@ -283,7 +298,6 @@ def run_suite(engines: Iterable[Engine], workdir: Path, names: Iterable[str] | N
             runs[item.name][engine.name], notes[item.name][engine.name] = measured, note
             for row in check_rows(item, engine.name, measured, note):
                 emit(row)
-    engines = list(engines)
     history = {e.name: e.descriptor.tangential_history[0] for e in engines}
     for item in items:
         if not item.agree:
@@ -295,7 +309,7 @@ def run_suite(engines: Iterable[Engine], workdir: Path, names: Iterable[str] | N
                 for h in sorted(set(history.values()) - {history[e.name]}):
                     if h not in e.descriptor.tangential_history:
                         continue
-                    label = f"{e.name}/{h}"
+                    label = f"{e.name}{TWIN}{h}"
                     twin = replace(item, params=replace(item.params, tangential_history=h))
                     measured, note = _measure_run(e, twin, workdir / e.name / f"{item.name}-{h}",
                                                   300.0)
