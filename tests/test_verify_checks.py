@@ -9,10 +9,10 @@ from granbench.cli import main
 from granbench.verify import suite
 from granbench.verify.checks import (
     AGREE,
-    LAW_GAP,
     DRIFT,
     EQUAL,
     KINDS,
+    LAW_GAP,
     LOWER,
     UPPER,
     Check,
