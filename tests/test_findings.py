@@ -144,3 +144,23 @@ def test_a_flat_phi_has_no_maximum_to_locate():
     assert f["p_star_s"][0]["flat"] and not f["window"][0]["bounded"]
     assert f["rim"][0]["kind"] == "above_grid"
     assert any("no maximum" in line for line in lines(f))
+
+
+def test_l_star_is_judged_by_the_plates_that_still_stop_near_it():
+    """Every stopped plate stopped before l* by construction, so its percentiles say nothing;
+    the plates still moving at 0.8 l* that stop before l* do. Stops that end at 3 d pass;
+    the same stops spread up to l* fail, although their 95th percentile is below l* too."""
+    from granbench.study.findings import travel
+
+    def runs(stops):
+        rows = [{"status": "ok", "outcome": "stopped", "distance_d": d} for d in stops]
+        rows += [{"status": "ok", "outcome": "slid", "distance_d": 10.0}] * 40
+        return pd.DataFrame(rows)
+
+    early = travel(runs(np.linspace(0.5, 3.0, 40)), 10.0)
+    assert early["l_star_ok"] and early["late_stops"] == 0 and early["passed_late"] == 40
+    late = travel(runs(np.linspace(0.5, 9.9, 40)), 10.0)
+    assert late["q95_d"] < 10.0  # what the old rule read: it could not fail
+    assert not late["l_star_ok"] and late["late_stops"] == 8
+    assert late["late_fraction"] == pytest.approx(8 / 48)
+    assert late["late_lo"] < 8 / 48 < late["late_hi"]

@@ -35,6 +35,7 @@ from granbench.study.analysis import (
     outcome_matrix,
     p_star_s,
     sliding_probability,
+    wilson,
 )
 from granbench.study.text import num
 
@@ -85,18 +86,33 @@ def track_fit(dec: pd.DataFrame, diameter_m: float) -> dict[str, Any]:
             "per_p_star": per.to_dict("records")}
 
 
+LATE = 0.8  # "still moving near l*": past this fraction of l*
+STILL_STOPPING = 0.05  # l* decides outcomes when fewer than this of the plates moving past
+                       # LATE l* still stop before l* (the same rate beyond it would mislabel)
+
+
 def travel(runs: pd.DataFrame, l_star: float) -> dict[str, Any]:
-    """How far stopped plates travelled before stopping: the 95th percentile (the travel
-    beyond which fewer than 5 % of the plates that stop are still to stop) against l*; a
-    plate that slid l* is decided only if that percentile lies well below l*."""
+    """How far stopped plates travelled before stopping, and whether l* is long enough to
+    decide the outcome. The percentiles of the stopping distances cannot say it: a plate that
+    reaches l* is called slid, so every stopped plate stopped before l* by construction. What
+    can: of the plates still moving at LATE l* (those that stopped beyond it, and those that
+    slid), the fraction that stopped before l* (`late_fraction`, Wilson 95 %). Stopping
+    distances that end well before l* give about 0; `l_star_ok` needs it below
+    STILL_STOPPING."""
     dec = decided(runs)
     stopped = dec[dec.outcome == "stopped"]
     dist = stopped.distance_d.astype(float) if "distance_d" in stopped else pd.Series([])
     moving = dist[dist > 0.1]  # plates that moved at all (more than 0.1 d)
     q95 = float(np.percentile(moving, 95)) if len(moving) else math.nan
+    late = int((dist >= LATE * l_star).sum())
+    passed = late + int((dec.outcome == "slid").sum())
+    frac = late / passed if passed else math.nan
+    lo, hi = wilson(late, passed) if passed else (math.nan, math.nan)
     return {"stopped": int(len(stopped)), "moved_then_stopped": int(len(moving)),
             "q95_d": q95, "max_d": float(moving.max()) if len(moving) else math.nan,
-            "l_star_d": l_star, "l_star_ok": bool(q95 < l_star) if len(moving) else None}
+            "l_star_d": l_star, "late_from_d": LATE * l_star, "passed_late": passed,
+            "late_stops": late, "late_fraction": frac, "late_lo": lo, "late_hi": hi,
+            "l_star_ok": bool(frac < STILL_STOPPING) if passed else None}
 
 
 def _arrest_log_p(xs: np.ndarray, phi: np.ndarray, level: float) -> tuple[float, str]:
@@ -259,7 +275,12 @@ def lines(f: dict[str, Any]) -> list[str]:
     v = f["travel"]
     out.append(f"travel of plates that stopped: 95 % within {num(v['q95_d'])} d (max "
                f"{num(v['max_d'])} d, {v['moved_then_stopped']} plates) against l* "
-               f"{v['l_star_d']:g} d")
+               f"{v['l_star_d']:g} d; of the {v['passed_late']} plates still moving at "
+               f"{v['late_from_d']:g} d, {v['late_stops']} ({num(v['late_fraction'], '.0%')} "
+               f"[{num(v['late_lo'], '.0%')}, {num(v['late_hi'], '.0%')}]) stopped before l*: "
+               + ("l* decides the outcomes" if v["l_star_ok"] else
+                  "l* is too short to decide them (plates still stop near it; "
+                  f"allowed: under {STILL_STOPPING:.0%})"))
     out.append("rim arrest P* (measured | rim model published, derived with tan theta):")
     for r in f["rim"]:
         meas = (f"{num(r['arrest_p_star'])} [{num(r['lo'])}, {num(r['hi'])}]"
