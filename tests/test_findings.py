@@ -164,3 +164,17 @@ def test_l_star_is_judged_by_the_plates_that_still_stop_near_it():
     assert not late["l_star_ok"] and late["late_stops"] == 8
     assert late["late_fraction"] == pytest.approx(8 / 48)
     assert late["late_lo"] < 8 / 48 < late["late_hi"]
+
+
+def test_phi_at_a_shorter_l_star_comes_from_each_runs_travel():
+    from granbench.study.findings import phi_by_travel
+
+    rows = [{"status": "ok", "outcome": "stopped", "distance_d": d, "delta_theta_deg": 10.0}
+            for d in (1.0, 6.0, 8.0, 9.0)]
+    rows += [{"status": "ok", "outcome": "slid", "distance_d": 10.0,
+              "delta_theta_deg": 10.0}] * 4
+    rows += [{"status": "ok", "outcome": "undecided", "distance_d": 3.0,
+              "delta_theta_deg": 10.0}]  # not decided: in no phi
+    (r,) = phi_by_travel(pd.DataFrame(rows), 10.0)
+    assert r["n"] == 8
+    assert r["phi"] == {"5": 7 / 8, "7.5": 6 / 8, "10": 4 / 8}

@@ -115,6 +115,26 @@ def travel(runs: pd.DataFrame, l_star: float) -> dict[str, Any]:
             "l_star_ok": bool(frac < STILL_STOPPING) if passed else None}
 
 
+TRAVEL_FRACTIONS = (0.5, 0.75, 1.0)
+
+
+def phi_by_travel(runs: pd.DataFrame, l_star: float) -> list[dict[str, Any]]:
+    """phi per Delta-theta row (its decided runs pooled over P*) as it would read with a
+    shorter l*: a run slid l if it travelled l d (a stopped plate's distance is final, a slid
+    one passed every l <= l*), so how much phi depends on where l* is put, from the runs
+    themselves."""
+    dec = decided(runs)
+    if not len(dec) or "distance_d" not in dec:
+        return []
+    out = []
+    for dt, g in dec.groupby("delta_theta_deg", sort=True):
+        dist = np.where(g.outcome == "slid", np.inf, g.distance_d.astype(float))
+        out.append({"delta_theta_deg": float(dt), "n": int(len(g)),
+                    "phi": {f"{f * l_star:g}": float(np.mean(dist >= f * l_star))
+                            for f in TRAVEL_FRACTIONS}})
+    return out
+
+
 def _arrest_log_p(xs: np.ndarray, phi: np.ndarray, level: float) -> tuple[float, str]:
     """log10 P* where phi falls back through `level` above its maximum: (x, kind) with kind
     'crossing', 'above_grid' (never falls: a lower bound at the grid's top) or 'none'."""
@@ -190,6 +210,7 @@ def findings(runs: pd.DataFrame, theta_a: float, sigma_star: float, mu: float | 
     return {"theta_a_deg": theta_a, "sigma_star": sigma_star, "level": level,
             "counts": counts, "window": window(phi), "p_star_s": ps_rows,
             "track": track(runs, diameter_m), "travel": travel(runs, l_star),
+            "phi_by_travel": phi_by_travel(runs, l_star),
             "rim": rim_arrest(runs, theta_a, math.sqrt(sigma_star), level),
             "amontons": amontons(phi, theta_a, mu) if mu is not None else None}
 
@@ -281,6 +302,12 @@ def lines(f: dict[str, Any]) -> list[str]:
                + ("l* decides the outcomes" if v["l_star_ok"] else
                   "l* is too short to decide them (plates still stop near it; "
                   f"allowed: under {STILL_STOPPING:.0%})"))
+    if f.get("phi_by_travel"):
+        out.append("phi per Delta-theta (decided runs pooled over P*) if l* were shorter, from "
+                   "the travel of each run:")
+        for r in f["phi_by_travel"]:
+            out.append(f"  dtheta {r['delta_theta_deg']:g}: " + ", ".join(
+                f"{v:.2f} at {k} d" for k, v in r["phi"].items()) + f" ({r['n']} runs)")
     out.append("rim arrest P* (measured | rim model published, derived with tan theta):")
     for r in f["rim"]:
         meas = (f"{num(r['arrest_p_star'])} [{num(r['lo'])}, {num(r['hi'])}]"
