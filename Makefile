@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade lammps
 
-.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report drag-report point-load-report compare clean
+.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report drag-report point-load-report compare clean
 
 setup: engines install
 
@@ -40,7 +40,7 @@ paper:
 	$(MAKE) fig3a-report
 
 # The committed studies' figures, tables and findings, rebuilt from data/ without an engine.
-paper-report: fig3a-report drag-report point-load-report
+paper-report: fig3a-report fig3a-travel-report drag-report point-load-report
 
 fig3a-report:
 	$(PYTHON) -m granbench report data/paper-fig3a
@@ -48,6 +48,14 @@ fig3a-report:
 	cp data/paper-fig3a/report/diagram.png data/paper-fig3a/report/phi.csv docs/paper-fig3a/
 	$(PYTHON) -m granbench findings data/paper-fig3a --drag data/drag \
 	  --json docs/paper-fig3a/findings.json > docs/paper-fig3a/findings.txt
+
+# the same packings and rows at l* = 20 d: how far plates travel before they stop
+fig3a-travel-report:
+	$(PYTHON) -m granbench report data/fig3a-travel
+	mkdir -p docs/fig3a-travel
+	cp data/fig3a-travel/report/phi.csv docs/fig3a-travel/
+	$(PYTHON) -m granbench findings data/fig3a-travel \
+	  --json docs/fig3a-travel/findings.json > docs/fig3a-travel/findings.txt
 
 drag-report:
 	$(PYTHON) -m granbench report data/drag

@@ -15,7 +15,7 @@ from granbench.study.mobile_line import from_studies
 from granbench.study.store import Store
 
 ROOT = Path(__file__).resolve().parent.parent
-STUDIES = ["paper-fig3a"]
+STUDIES = ["paper-fig3a", "fig3a-travel"]
 
 
 def _close(a, b, path="") -> None:

@@ -158,7 +158,11 @@ def test_l_star_is_judged_by_the_plates_that_still_stop_near_it():
         return pd.DataFrame(rows)
 
     early = travel(runs(np.linspace(0.5, 3.0, 40)), 10.0)
-    assert early["l_star_ok"] and early["late_stops"] == 0 and early["passed_late"] == 40
+    # 0 of 40 past 8 d stopped, but 40 plates cannot put the interval under 5 %
+    assert early["l_star_ok"] is None and early["late_stops"] == 0
+    assert early["passed_late"] == 40 and early["late_hi"] > 0.05
+    more = travel(pd.concat([runs(np.linspace(0.5, 3.0, 40))] * 3), 10.0)
+    assert more["l_star_ok"] is True and more["late_hi"] < 0.05  # 0 of 120
     late = travel(runs(np.linspace(0.5, 9.9, 40)), 10.0)
     assert late["q95_d"] < 10.0  # what the old rule read: it could not fail
     assert not late["l_star_ok"] and late["late_stops"] == 8
@@ -178,3 +182,4 @@ def test_phi_at_a_shorter_l_star_comes_from_each_runs_travel():
     (r,) = phi_by_travel(pd.DataFrame(rows), 10.0)
     assert r["n"] == 8
     assert r["phi"] == {"5": 7 / 8, "7.5": 6 / 8, "10": 4 / 8}
+    assert r["slid"] == {"5": 7, "7.5": 6, "10": 4}

@@ -86,7 +86,20 @@ def _fig3a() -> list[str]:
             f"arrest at P* {rim['arrest_p_star']:.1f} against the rim model's "
             f"{rim['rim_published']:.2f} (published) and {rim['rim_derived']:.2f} (derived)",
             f"Delta-theta {a['delta_theta_c_deg']:.1f} deg",
-            f"{a['slid_beyond']} of {a['runs_beyond']} decided runs beyond it slid"]
+            f"{a['slid_beyond']} of {a['runs_beyond']} decided runs beyond it slid"] + _travel(f)
+
+
+def _travel(fig3a: dict) -> list[str]:
+    """The l* row: fig3a's own late stops, and the l* = 20 d re-run of its rows."""
+    v, g = fig3a["travel"], _json("docs/fig3a-travel/findings.json")
+    half = f"{g['travel']['l_star_d'] / 2:g}"
+    passed = sum(r["slid"][half] for r in g["phi_by_travel"])
+    went = sum(r["slid"][f"{g['travel']['l_star_d']:g}"] for r in g["phi_by_travel"])
+    w = next(r for r in g["window"] if r["delta_theta_deg"] == 10.0)
+    return [f"{v['late_stops']} of the {v['passed_late']} plates still moving at "
+            f"{v['late_from_d']:g} d stopped before {v['l_star_d']:g} d",
+            f"{passed - went} of the {passed} plates that had slid {half} d stopped by "
+            f"{g['travel']['max_d']:.1f} d", f"(p {w['p_heavy_lower']:.2f})"]
 
 
 def _point_load() -> list[str]:

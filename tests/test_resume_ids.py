@@ -3,7 +3,7 @@ study file into have the ids of the records under data/<study>/, so `granbench r
 them done. A code change that moved a parameter default, a cache key, the theta_a lookup or
 the id hash, or an edit of a study file that moved its points, fails here first.
 
-- grid studies run to the end (drag, drag-slow): the expanded ids are exactly the stored ones
+- grid studies run to the end (drag, drag-slow, fig3a-travel): the expanded ids are exactly the stored ones
   (so also a grid point or a packing added to the file fails);
 - grid studies stopped early or closing points (point-load, slider-friction): every stored
   record is among the expanded runs, and the expanded tilts are stored;
@@ -21,7 +21,7 @@ from granbench.study.store import Store
 from granbench.study.tasks import point_task, scene_tasks, theta_of, tilt_task
 
 ROOT = Path(__file__).resolve().parent.parent
-COMPLETE = ["drag", "drag-slow"]
+COMPLETE = ["drag", "drag-slow", "fig3a-travel"]
 PARTIAL = ["point-load", "slider-friction"]
 ADAPTIVE = ["paper-fig3a"]
 

@@ -97,8 +97,9 @@ def travel(runs: pd.DataFrame, l_star: float) -> dict[str, Any]:
     reaches l* is called slid, so every stopped plate stopped before l* by construction. What
     can: of the plates still moving at LATE l* (those that stopped beyond it, and those that
     slid), the fraction that stopped before l* (`late_fraction`, Wilson 95 %). Stopping
-    distances that end well before l* give about 0; `l_star_ok` needs it below
-    STILL_STOPPING."""
+    distances that end well before l* give about 0. `l_star_ok` is True when the whole
+    interval is below STILL_STOPPING, False when the fraction itself is not, and None when
+    too few plates passed to say (the interval straddles it)."""
     dec = decided(runs)
     stopped = dec[dec.outcome == "stopped"]
     dist = stopped.distance_d.astype(float) if "distance_d" in stopped else pd.Series([])
@@ -112,7 +113,8 @@ def travel(runs: pd.DataFrame, l_star: float) -> dict[str, Any]:
             "q95_d": q95, "max_d": float(moving.max()) if len(moving) else math.nan,
             "l_star_d": l_star, "late_from_d": LATE * l_star, "passed_late": passed,
             "late_stops": late, "late_fraction": frac, "late_lo": lo, "late_hi": hi,
-            "l_star_ok": bool(frac < STILL_STOPPING) if passed else None}
+            "l_star_ok": (None if not passed or frac < STILL_STOPPING <= hi else
+                          bool(hi < STILL_STOPPING))}
 
 
 TRAVEL_FRACTIONS = (0.5, 0.75, 1.0)
@@ -130,6 +132,8 @@ def phi_by_travel(runs: pd.DataFrame, l_star: float) -> list[dict[str, Any]]:
     for dt, g in dec.groupby("delta_theta_deg", sort=True):
         dist = np.where(g.outcome == "slid", np.inf, g.distance_d.astype(float))
         out.append({"delta_theta_deg": float(dt), "n": int(len(g)),
+                    "slid": {f"{f * l_star:g}": int(np.sum(dist >= f * l_star))
+                             for f in TRAVEL_FRACTIONS},
                     "phi": {f"{f * l_star:g}": float(np.mean(dist >= f * l_star))
                             for f in TRAVEL_FRACTIONS}})
     return out
@@ -300,6 +304,8 @@ def lines(f: dict[str, Any]) -> list[str]:
                f"{v['late_from_d']:g} d, {v['late_stops']} ({num(v['late_fraction'], '.0%')} "
                f"[{num(v['late_lo'], '.0%')}, {num(v['late_hi'], '.0%')}]) stopped before l*: "
                + ("l* decides the outcomes" if v["l_star_ok"] else
+                  f"too few plates to say whether l* decides the outcomes (the interval "
+                  f"must lie under {STILL_STOPPING:.0%})" if v["l_star_ok"] is None else
                   "l* is too short to decide them (plates still stop near it; "
                   f"allowed: under {STILL_STOPPING:.0%})"))
     if f.get("phi_by_travel"):
