@@ -3,8 +3,8 @@ study file into have the ids of the records under data/<study>/, so `granbench r
 them done. A code change that moved a parameter default, a cache key, the theta_a lookup or
 the id hash, or an edit of a study file that moved its points, fails here first.
 
-- grid studies run to the end (drag, drag-slow, fig3a-travel): the expanded ids are exactly the stored ones
-  (so also a grid point or a packing added to the file fails);
+- grid studies run to the end (drag, drag-slow, fig3a-travel): the expanded ids are exactly
+  the stored ones (so also a grid point or a packing added to the file fails);
 - grid studies stopped early or closing points (point-load, slider-friction): every stored
   record is among the expanded runs, and the expanded tilts are stored;
 - adaptive studies (paper-fig3a): the design adds points between the grid's, so each stored
