@@ -79,6 +79,8 @@ def _fig3a() -> list[str]:
             f"decided runs: {c['n']} of {c['n'] + c['undecided'] + c['bed_failed'] + c['failed']}",
             f"{k['engine_hours']:.1f} engine-hours",
             f"tracks {t['ratio']:.3f} [{t['lo']:.3f}, {t['hi']:.3f}] P* d",
+            "; ".join(f"{r['mean']:.2f} d at P* {r['p_star']:g}" for r in t["per_p_star"]
+                      if r["p_star"] in (4.0, 10.0)).replace("; ", ", "),
             f"at Delta-theta {dt:g} only: phi {w['phi_light']:.2f} at P* {w['p_star_light']:g} "
             f"(p {w['p_light_lower']:.2g}), {w['phi_max']:.2f} at P* {w['p_star_max']:g}, "
             f"{w['phi_heavy']:.2f} at P* {w['p_star_heavy']:g} (p {w['p_heavy_lower']:.2g})",
