@@ -150,7 +150,7 @@ def test_l_star_is_judged_by_the_plates_that_still_stop_near_it():
     """Every stopped plate stopped before l* by construction, so its percentiles say nothing;
     the plates still moving at 0.8 l* that stop before l* do. Stops that end at 3 d pass;
     the same stops spread up to l* fail, although their 95th percentile is below l* too."""
-    from granbench.study.findings import travel
+    from granbench.study.travel import travel
 
     def runs(stops):
         rows = [{"status": "ok", "outcome": "stopped", "distance_d": d} for d in stops]
@@ -171,7 +171,7 @@ def test_l_star_is_judged_by_the_plates_that_still_stop_near_it():
 
 
 def test_phi_at_a_shorter_l_star_comes_from_each_runs_travel():
-    from granbench.study.findings import phi_by_travel
+    from granbench.study.travel import phi_by_travel
 
     rows = [{"status": "ok", "outcome": "stopped", "distance_d": d, "delta_theta_deg": 10.0}
             for d in (1.0, 6.0, 8.0, 9.0)]
@@ -183,3 +183,26 @@ def test_phi_at_a_shorter_l_star_comes_from_each_runs_travel():
     assert r["n"] == 8
     assert r["phi"] == {"5": 7 / 8, "7.5": 6 / 8, "10": 4 / 8}
     assert r["slid"] == {"5": 7, "7.5": 6, "10": 4}
+
+
+def test_the_stopping_rate_is_recovered_from_censored_travels():
+    """Plates that stop after an exponential travel (rate 0.05 per d beyond 2 d), cut at
+    l* = 20 d: the constant-rate fit gets the rate back inside its interval, the late fit
+    agrees, and phi at the paper's box length follows from it; no stops give rate 0 with a
+    finite upper bound."""
+    from granbench.study.travel import PAPER_BOX_M, stopping_rate
+
+    rng = np.random.default_rng(5)
+    dist = 2.0 + rng.exponential(1 / 0.05, 400)
+    rows = [{"status": "ok", "delta_theta_deg": 10.0, "outcome": "stopped" if d < 20 else "slid",
+             "distance_d": min(d, 20.0)} for d in dist]
+    rows += [{"status": "ok", "delta_theta_deg": 4.0, "outcome": "slid", "distance_d": 20.0}
+             for _ in range(30)]
+    r4, r10 = stopping_rate(pd.DataFrame(rows), 20.0, 2.2e-3)
+    assert r10["rate_lo"] < 0.05 < r10["rate_hi"] and r10["rate"] == pytest.approx(0.05, rel=0.2)
+    assert r10["rate_lo_late"] < 0.05 < r10["rate_hi_late"]
+    box = PAPER_BOX_M / 2.2e-3
+    assert r10["phi_box"] == pytest.approx(math.exp(-r10["rate"] * (box - 2.0)))
+    assert r10["phi_box_lo"] < r10["phi_box"] < r10["phi_box_hi"]
+    assert r4["stops"] == 0 and r4["rate"] == 0.0 and 0 < r4["rate_hi"] < 0.01
+    assert r4["phi_box"] == 1.0 and r4["phi_box_lo"] < 1.0

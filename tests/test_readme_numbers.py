@@ -101,7 +101,17 @@ def _travel(fig3a: dict) -> list[str]:
     return [f"{v['late_stops']} of the {v['passed_late']} plates still moving at "
             f"{v['late_from_d']:g} d stopped before {v['l_star_d']:g} d",
             f"{passed - went} of the {passed} plates that had slid {half} d stopped by "
-            f"{g['travel']['max_d']:.1f} d", f"(p {w['p_heavy_lower']:.2f})"]
+            f"{g['travel']['max_d']:.1f} d", f"(p {w['p_heavy_lower']:.2f})"] + _rates(fig3a)
+
+
+def _rates(fig3a: dict) -> list[str]:
+    r = {x["delta_theta_deg"]: x for x in fig3a["stopping_rate"]}
+    zero = [dt for dt, x in r.items() if x["stops"] == 0]
+    beyond = max(x["phi_box"] for dt, x in r.items() if dt > 8.0)
+    assert beyond < 0.01
+    return [f"{r[10.0]['rate']:.3f} per d of travel at Delta-theta 10 "
+            f"(0 at {min(zero):g}-{max(zero):g})", f"over {r[10.0]['box_d']:.0f} d would be 1 "
+            f"at Delta-theta {min(zero):g}-{max(zero):g}, {r[8.0]['phi_box']:.2f} at 8"]
 
 
 def _point_load() -> list[str]:

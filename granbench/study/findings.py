@@ -35,9 +35,9 @@ from granbench.study.analysis import (
     outcome_matrix,
     p_star_s,
     sliding_probability,
-    wilson,
 )
 from granbench.study.text import num
+from granbench.study.travel import phi_by_travel, stopping_rate, travel, travel_lines
 
 PAPER = {"p_star_s": 0.6, "track_ratio": 0.4, "track_bounds": (0.12, 1.7),
          "glued_friction": 0.40, "theta_a_deg": 29.0, "level": 0.4}
@@ -84,59 +84,6 @@ def track_fit(dec: pd.DataFrame, diameter_m: float) -> dict[str, Any]:
             list(PAPER["track_bounds"]), "within_bounds": bool(
                 PAPER["track_bounds"][0] <= fit.params[0] <= PAPER["track_bounds"][1]),
             "per_p_star": per.to_dict("records")}
-
-
-LATE = 0.8  # "still moving near l*": past this fraction of l*
-STILL_STOPPING = 0.05  # l* decides outcomes when fewer than this of the plates moving past
-                       # LATE l* still stop before l* (the same rate beyond it would mislabel)
-
-
-def travel(runs: pd.DataFrame, l_star: float) -> dict[str, Any]:
-    """How far stopped plates travelled before stopping, and whether l* is long enough to
-    decide the outcome. The percentiles of the stopping distances cannot say it: a plate that
-    reaches l* is called slid, so every stopped plate stopped before l* by construction. What
-    can: of the plates still moving at LATE l* (those that stopped beyond it, and those that
-    slid), the fraction that stopped before l* (`late_fraction`, Wilson 95 %). Stopping
-    distances that end well before l* give about 0. `l_star_ok` is True when the whole
-    interval is below STILL_STOPPING, False when the fraction itself is not, and None when
-    too few plates passed to say (the interval straddles it)."""
-    dec = decided(runs)
-    stopped = dec[dec.outcome == "stopped"]
-    dist = stopped.distance_d.astype(float) if "distance_d" in stopped else pd.Series([])
-    moving = dist[dist > 0.1]  # plates that moved at all (more than 0.1 d)
-    q95 = float(np.percentile(moving, 95)) if len(moving) else math.nan
-    late = int((dist >= LATE * l_star).sum())
-    passed = late + int((dec.outcome == "slid").sum())
-    frac = late / passed if passed else math.nan
-    lo, hi = wilson(late, passed) if passed else (math.nan, math.nan)
-    return {"stopped": int(len(stopped)), "moved_then_stopped": int(len(moving)),
-            "q95_d": q95, "max_d": float(moving.max()) if len(moving) else math.nan,
-            "l_star_d": l_star, "late_from_d": LATE * l_star, "passed_late": passed,
-            "late_stops": late, "late_fraction": frac, "late_lo": lo, "late_hi": hi,
-            "l_star_ok": (None if not passed or frac < STILL_STOPPING <= hi else
-                          bool(hi < STILL_STOPPING))}
-
-
-TRAVEL_FRACTIONS = (0.5, 0.75, 1.0)
-
-
-def phi_by_travel(runs: pd.DataFrame, l_star: float) -> list[dict[str, Any]]:
-    """phi per Delta-theta row (its decided runs pooled over P*) as it would read with a
-    shorter l*: a run slid l if it travelled l d (a stopped plate's distance is final, a slid
-    one passed every l <= l*), so how much phi depends on where l* is put, from the runs
-    themselves."""
-    dec = decided(runs)
-    if not len(dec) or "distance_d" not in dec:
-        return []
-    out = []
-    for dt, g in dec.groupby("delta_theta_deg", sort=True):
-        dist = np.where(g.outcome == "slid", np.inf, g.distance_d.astype(float))
-        out.append({"delta_theta_deg": float(dt), "n": int(len(g)),
-                    "slid": {f"{f * l_star:g}": int(np.sum(dist >= f * l_star))
-                             for f in TRAVEL_FRACTIONS},
-                    "phi": {f"{f * l_star:g}": float(np.mean(dist >= f * l_star))
-                            for f in TRAVEL_FRACTIONS}})
-    return out
 
 
 def _arrest_log_p(xs: np.ndarray, phi: np.ndarray, level: float) -> tuple[float, str]:
@@ -215,6 +162,7 @@ def findings(runs: pd.DataFrame, theta_a: float, sigma_star: float, mu: float | 
             "counts": counts, "window": window(phi), "p_star_s": ps_rows,
             "track": track(runs, diameter_m), "travel": travel(runs, l_star),
             "phi_by_travel": phi_by_travel(runs, l_star),
+            "stopping_rate": stopping_rate(runs, l_star, diameter_m),
             "rim": rim_arrest(runs, theta_a, math.sqrt(sigma_star), level),
             "amontons": amontons(phi, theta_a, mu) if mu is not None else None}
 
@@ -297,23 +245,7 @@ def lines(f: dict[str, Any]) -> list[str]:
     t = f["track"]
     out.append(f"track depth / (P* d): {num(t['ratio'])} [{num(t['lo'])}, {num(t['hi'])}] over "
                f"{t['n']} runs (paper 0.4; bounds 0.12-1.7)")
-    v = f["travel"]
-    out.append(f"travel of plates that stopped: 95 % within {num(v['q95_d'])} d (max "
-               f"{num(v['max_d'])} d, {v['moved_then_stopped']} plates) against l* "
-               f"{v['l_star_d']:g} d; of the {v['passed_late']} plates still moving at "
-               f"{v['late_from_d']:g} d, {v['late_stops']} ({num(v['late_fraction'], '.0%')} "
-               f"[{num(v['late_lo'], '.0%')}, {num(v['late_hi'], '.0%')}]) stopped before l*: "
-               + ("l* decides the outcomes" if v["l_star_ok"] else
-                  f"too few plates to say whether l* decides the outcomes (the interval "
-                  f"must lie under {STILL_STOPPING:.0%})" if v["l_star_ok"] is None else
-                  "l* is too short to decide them (plates still stop near it; "
-                  f"allowed: under {STILL_STOPPING:.0%})"))
-    if f.get("phi_by_travel"):
-        out.append("phi per Delta-theta (decided runs pooled over P*) if l* were shorter, from "
-                   "the travel of each run:")
-        for r in f["phi_by_travel"]:
-            out.append(f"  dtheta {r['delta_theta_deg']:g}: " + ", ".join(
-                f"{v:.2f} at {k} d" for k, v in r["phi"].items()) + f" ({r['n']} runs)")
+    out += travel_lines(f)
     out.append("rim arrest P* (measured | rim model published, derived with tan theta):")
     for r in f["rim"]:
         meas = (f"{num(r['arrest_p_star'])} [{num(r['lo'])}, {num(r['hi'])}]"
