@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from fake_runs import finish_despite_crashes
+from fake_runs import finish_despite_crashes, run_with
 
 from granbench.cli import main
 from granbench.errors import InputError
@@ -290,15 +290,13 @@ def test_resume_mid_round_and_worker_count_give_the_same_records(tmp_path, monke
             break
     assert any(r >= 1 and mid for r, mid in hit) and hit[-1][0] >= 2
     run, calls = fake_runner()
-    monkeypatch.setattr(tasks, "run_task", run)
-    execute.run_study(spec.load(path, out=str(out)), workers=2, quiet=True, log=lambda m: None)
+    run_with(monkeypatch, run, path, out, 2)
     assert records(out) == expected
     assert not set(calls) & set(records(ref)) - set(calls)  # nothing already stored re-ran
     assert len(calls) == len(set(calls))
     # run again: finished, nothing runs
     run, calls = fake_runner()
-    monkeypatch.setattr(tasks, "run_task", run)
-    execute.run_study(spec.load(path, out=str(out)), workers=2, quiet=True, log=lambda m: None)
+    run_with(monkeypatch, run, path, out, 2)
     assert calls == []
 
 
@@ -325,8 +323,7 @@ def test_status_dry_run_and_report_of_an_adaptive_study(tmp_path, monkeypatch, c
     assert lines[1].startswith("  reference: adaptive, round 1: ")
     assert f"{n} of 100 budget runs done, {100 - n} left" in lines[1]
     run, _ = fake_runner()
-    monkeypatch.setattr(tasks, "run_task", run)
-    execute.run_study(spec.load(path, out=str(out)), workers=1, quiet=True, log=lambda m: None)
+    run_with(monkeypatch, run, path, out, 1)
     assert main(["status", str(out)]) == 0
     lines = capsys.readouterr().out.splitlines()
     total = len(Store(out).records())
@@ -478,8 +475,7 @@ def test_bed_fails_closes_points_in_a_study_and_a_resumed_study_agrees(tmp_path,
     finish_despite_crashes(monkeypatch, lambda: bed_runner(bad, crash_after=15)[0], path, out,
                            Crash, 40)
     run, _ = bed_runner(bad)
-    monkeypatch.setattr(tasks, "run_task", run)
-    execute.run_study(spec.load(path, out=str(out)), workers=2, quiet=True, log=lambda m: None)
+    run_with(monkeypatch, run, path, out, 2)
     assert records(out) == expected
     progress = json.loads((out / "sampling.json").read_text())["reference"]
     assert progress["finished"] and progress["bed_fails"] >= 1
@@ -495,9 +491,7 @@ def test_bed_fails_closes_points_in_a_study_and_a_resumed_study_agrees(tmp_path,
     # the same file without the rule feeds them up to the cap
     path = write(tmp_path, text.replace("bed_fail_runs = 3", ""), "plain.toml")
     run, _ = bed_runner(bad)
-    monkeypatch.setattr(tasks, "run_task", run)
-    execute.run_study(spec.load(path, out=str(tmp_path / "plain")), workers=1, quiet=True,
-                      log=lambda m: None)
+    run_with(monkeypatch, run, path, tmp_path / "plain", 1)
     plain = Store(tmp_path / "plain").table("slider")
     fed = plain[[(dt, p) in bad for dt, p in zip(plain.delta_theta_deg, plain.p_star,
                                                   strict=True)]]
