@@ -163,3 +163,12 @@ def _slurm() -> list[str]:
 def test_the_readme_quotes_the_results_files(source):
     missing = [s for s in source() if " ".join(s.split()) not in README]
     assert not missing, f"README.md does not quote (stale?): {missing}"
+
+
+def test_the_readme_stays_a_front_page():
+    """At most 16 KB (16000 bytes): the details live in docs/, which the README links."""
+    size = (ROOT / "README.md").stat().st_size
+    assert size <= 16000, f"README.md is {size} bytes; move details to docs/"
+    for link in ("docs/stability-diagram.md", "docs/friction-and-threshold.md",
+                 "docs/performance.md", "docs/scenes.md"):
+        assert link in README and (ROOT / link).exists(), link
