@@ -73,7 +73,7 @@ point-load-report:
 
 compare:
 	$(PYTHON) -m granbench run studies/compare.toml
-	$(PYTHON) -m granbench compare results/compare
+	$(PYTHON) -m granbench compare data/compare
 
 # One test file per worker and one worker per core: the engine tests are single-threaded.
 unit:

@@ -4,6 +4,7 @@ closes the same points; the point-load findings name the closed points."""
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -123,3 +124,69 @@ def test_dry_run_says_so_and_bad_values_are_refused(tmp_path, capsys):
         with pytest.raises(InputError) as info:
             spec.load(write(tmp_path, text))
         assert str(info.value).startswith(words) and "\n" not in str(info.value), change
+
+
+def test_a_study_on_several_engines_goes_packing_after_packing(tmp_path, monkeypatch):
+    """Each packing's tilt on every engine, then its runs on every engine, then the next
+    packing: a study stopped part-way holds whole packings on every engine (what a paired
+    comparison needs), and resumed it finishes with the records of an uninterrupted run."""
+    from granbench.study import pools
+
+    monkeypatch.setattr(pools, "engine_versions", lambda names: {n: "v1" for n in names})
+    text = """
+[study]
+name = "two"
+scene = "slider"
+engines = ["liggghts", "reference"]
+repeats = 3
+theta_a = "tilt"
+[fixed]
+length_d = 20.0
+width_d = 8.0
+depth_d = 4.0
+diameter_m = 6.0e-3
+young_pa = 5.0e6
+sigma_star = 9.0
+l_star = 6.0
+shallow_ok = true
+[grid]
+delta_theta_deg = [2.0, 4.0]
+p_star = [0.3, 3.0]
+"""
+    path = tmp_path / "two.toml"
+    path.write_text(text)
+    order = []
+
+    class Crash(Exception):
+        pass
+
+    def run(task, workroot, timeout_s, nprocs=1, crash_after=None):
+        order.append((task.seed, task.kind, task.engine))
+        if crash_after is not None and len(order) > crash_after:
+            raise Crash()
+        summary = ({"theta_a_deg": 28.0} if task.kind == "tilt" else {"outcome": "slid"})
+        return {"id": task.id, "kind": task.kind, "engine": task.engine, "point": task.point,
+                "params": {"seed": task.seed, **task.point}, "host": "here", "nprocs": nprocs,
+                "status": "ok", "message": "", "engine_version": task.version,
+                "summary": summary, "log_tail": "", "wall_s": 0.0}
+
+    run_with(monkeypatch, run, path, tmp_path / "ref")
+    per = 2 + 2 * 4  # per packing: a tilt and 4 points on each engine
+    assert len(order) == 3 * per
+    for seed in range(3):
+        wave = order[seed * per:(seed + 1) * per]
+        assert {s for s, _, _ in wave} == {seed}
+        assert [k for _, k, _ in wave[:2]] == ["tilt", "tilt"]  # its tilts first
+        assert {e for _, _, e in wave} == {"liggghts", "reference"}
+    # stopped inside packing 1: packing 0 is whole on both engines
+    order.clear()
+    with pytest.raises(Crash):
+        run_with(monkeypatch, functools.partial(run, crash_after=per + 3), path, tmp_path / "out")
+    stored = Store(tmp_path / "out").records()
+    for e in ("liggghts", "reference"):
+        assert sum(r["engine"] == e and r["params"]["seed"] == 0 for r in stored) == 5
+    order.clear()
+    run_with(monkeypatch, run, path, tmp_path / "out")
+    assert len(order) == 3 * per - len(stored)  # nothing stored ran again
+    assert ({r["id"] for r in Store(tmp_path / "out").records()}
+            == {r["id"] for r in Store(tmp_path / "ref").records()})

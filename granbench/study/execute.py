@@ -1,5 +1,6 @@
 """Running a study: avalanche angle per engine and packing, then every grid point on every
-packing of every engine.
+packing of every engine (a study on several engines goes packing after packing, so that a
+stopped one holds whole packings on every engine).
 
 Runs are independent engine processes handed to a pool (granbench.study.pools: local threads
 or a Dask cluster). Workers only run and return records; this process alone writes the store.
@@ -55,6 +56,42 @@ def closed_tallies(records: list[dict[str, Any]], scene: str, bed_fail_runs: int
             t.runs += 1
             t.bed += (rec.get("summary") or {}).get("outcome") == "bed_failed"
     return {p: t for p, t in tallies.items() if sampling.bed_fails(t, design)}
+
+
+def _run_by_packing(study: Study, versions: dict[str, str], pool: Pool, store: Store,
+                    retry_failed: bool, timeout_s: float, quiet: bool,
+                    log: Callable[[str], None]) -> None:
+    """A study on several engines: packing after packing, its tilt on every engine and then
+    its runs on every engine, so that a study stopped part-way holds whole packings on every
+    engine (paired comparisons need them) rather than every packing of the first engine."""
+    engines, tilt = study.run_engines, study.theta_a == "tilt"
+    fixed = None if study.theta_a in ("tilt", None) else float(study.theta_a)
+    per_packing = len(study.points()) * len(engines)
+    progress = Progress(study.repeats * (per_packing + len(engines) * tilt), quiet)
+    for seed in range(study.repeats):
+        tilts = [tilt_task(study, e, seed, versions[e]) for e in engines] if tilt else []
+        todo = pending(tilts, store, retry_failed)
+        progress.total -= len(tilts) - len(todo)
+        run_tasks(pool, todo, store, timeout_s, progress, log, study.nprocs)
+        if procs.stopping():
+            break
+        tasks: list[Task] = []
+        for i, e in enumerate(engines):
+            theta = theta_of(store, tilts[i], log) if tilt else fixed
+            if theta is None and tilt:  # that packing's tilt run failed: logged
+                progress.total -= len(study.points())
+                continue
+            ok, refused = scene_tasks(study, e, seed, theta, versions[e])
+            tasks += ok
+            for record in refused:
+                if not store.has(record["id"]):
+                    store.put(record)
+        todo = pending(tasks, store, retry_failed)
+        progress.total -= per_packing - len(todo)
+        run_tasks(pool, todo, store, timeout_s, progress, log, study.nprocs)
+        if procs.stopping():
+            break
+    progress.close()
 
 
 def _run_closing(study: Study, pool: Pool, todo: list[Task], store: Store, timeout_s: float,
@@ -179,6 +216,12 @@ def _study(study: Study, store: Store, workers: int | None, retry_failed: bool,
             store.write_h5()
             return status_counts(store)
         seeds = range(study.repeats)
+        if len(engines) > 1 and not study.bed_fail_runs:
+            _run_by_packing(study, versions, pool, store, retry_failed, timeout_s, quiet, log)
+            if not procs.stopping():
+                store.reconcile_index()
+                store.write_h5()
+            return
         tilts = [tilt_task(study, e, s, versions[e]) for e in engines for s in seeds] \
             if study.theta_a == "tilt" else []
         todo = pending(tilts, store, retry_failed)
