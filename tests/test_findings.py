@@ -206,3 +206,16 @@ def test_the_stopping_rate_is_recovered_from_censored_travels():
     assert r10["phi_box_lo"] < r10["phi_box"] < r10["phi_box_hi"]
     assert r4["stops"] == 0 and r4["rate"] == 0.0 and 0 < r4["rate_hi"] < 0.01
     assert r4["phi_box"] == 1.0 and r4["phi_box_lo"] < 1.0
+
+
+def test_travel_measures_refuse_what_they_cannot_judge():
+    from granbench.study.travel import stopping_rate, travel
+
+    no_distance = pd.DataFrame([{"status": "ok", "outcome": "slid"}] * 5)
+    assert travel(no_distance, 10.0)["l_star_ok"] is None
+    rows = pd.DataFrame([{"status": "ok", "outcome": "stopped", "distance_d": 0.5,
+                          "delta_theta_deg": 14.0}] * 4)
+    (r,) = stopping_rate(rows, 10.0, 2.2e-3)  # nobody got past 2 d
+    assert r["moving"] == 0 and math.isnan(r["rate"]) and math.isnan(r["rate_lo"])
+    assert (r["phi_box"], r["phi_box_lo"], r["phi_box_hi"]) == (0.0, 0.0, 0.0)
+    assert stopping_rate(rows, 1.5, 2.2e-3) == []  # l* inside the start-up: no rate

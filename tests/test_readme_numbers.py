@@ -110,8 +110,8 @@ def _rates(fig3a: dict) -> list[str]:
     beyond = max(x["phi_box"] for dt, x in r.items() if dt > 8.0)
     assert beyond < 0.01
     return [f"{r[10.0]['rate']:.3f} per d of travel at Delta-theta 10 "
-            f"(0 at {min(zero):g}-{max(zero):g})", f"over {r[10.0]['box_d']:.0f} d would be 1 "
-            f"at Delta-theta {min(zero):g}-{max(zero):g}, {r[8.0]['phi_box']:.2f} at 8"]
+            f"(0 at {min(zero):g}-{max(zero):g})", f"over {r[10.0]['box_d']:.0f} d would fall "
+            f"to {r[8.0]['phi_box']:.2f} at 8"]
 
 
 def _point_load() -> list[str]:

@@ -78,9 +78,8 @@ def _run_by_packing(study: Study, versions: dict[str, str], pool: Pool, store: S
         tasks: list[Task] = []
         for i, e in enumerate(engines):
             theta = theta_of(store, tilts[i], log) if tilt else fixed
-            if theta is None and tilt:  # that packing's tilt run failed: logged
-                progress.total -= len(study.points())
-                continue
+            if theta is None and tilt:  # that packing's tilt run failed: logged (its
+                continue                   # points leave the total with the line below)
             ok, refused = scene_tasks(study, e, seed, theta, versions[e])
             tasks += ok
             for record in refused:

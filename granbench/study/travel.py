@@ -38,6 +38,8 @@ def travel(runs: pd.DataFrame, l_star: float) -> dict[str, Any]:
     interval is below STILL_STOPPING, False when the fraction itself is not, and None when
     too few plates passed to say (the interval straddles it)."""
     dec = decided(runs)
+    if "distance_d" not in dec:  # nothing to judge l* by
+        dec = dec.iloc[0:0]
     stopped = dec[dec.outcome == "stopped"]
     dist = stopped.distance_d.astype(float) if "distance_d" in stopped else pd.Series([])
     moving = dist[dist > 0.1]  # plates that moved at all (more than 0.1 d)
@@ -85,7 +87,7 @@ def stopping_rate(runs: pd.DataFrame, l_star: float, diameter_m: float,
     phi(start_d) exp(-rate (L - start_d)), an extrapolation that assumes the rate stays
     constant beyond l* (`assumes`)."""
     dec = decided(runs)
-    if not len(dec) or "distance_d" not in dec:
+    if not len(dec) or "distance_d" not in dec or l_star <= start_d:
         return []
     box_d = PAPER_BOX_M / diameter_m
     out = []
@@ -94,21 +96,27 @@ def stopping_rate(runs: pd.DataFrame, l_star: float, diameter_m: float,
         stop = (g.outcome == "stopped").to_numpy()
         row: dict[str, Any] = {"delta_theta_deg": float(dt), "n": int(len(g)),
                                "start_d": start_d, "box_d": box_d}
-        for key, frm in (("", start_d), ("_late", 0.5 * l_star)):
+        for key, frm in (("", start_d), ("_late", max(start_d, 0.5 * l_star))):
             on = dist > frm
             k, expo = int((stop & on).sum()), float((dist[on] - frm).sum())
             rate = k / expo if expo > 0 else math.nan
-            lo = stats.chi2.ppf(0.025, 2 * k) / (2 * expo) if k and expo > 0 else 0.0
+            lo = (stats.chi2.ppf(0.025, 2 * k) / (2 * expo) if k else 0.0) if expo > 0 \
+                else math.nan
             hi = stats.chi2.ppf(0.975, 2 * k + 2) / (2 * expo) if expo > 0 else math.nan
             row.update({f"moving{key}": int(on.sum()), f"stops{key}": k,
                         f"exposure_d{key}": expo, f"rate{key}": rate, f"rate_lo{key}": lo,
                         f"rate_hi{key}": hi})
         moving = row["moving"] / len(g)
         span = box_d - start_d
-        row.update({"phi_box": moving * math.exp(-row["rate"] * span),
-                    "phi_box_lo": moving * math.exp(-row["rate_hi"] * span),
-                    "phi_box_hi": moving * math.exp(-row["rate_lo"] * span),
-                    "assumes": "a constant stopping rate per d beyond l*"})
+        if row["moving"] == 0:  # no plate got past start_d: none crosses the box either
+            box = (0.0, 0.0, 0.0)
+        else:
+            box = tuple(moving * math.exp(-row[k] * span) for k in ("rate", "rate_hi",
+                                                                    "rate_lo"))
+        # the interval is the rate's alone: the binomial spread of `moving` and the
+        # correlation of runs on one packing are not in it, and the rate is pooled over P*
+        row.update({"phi_box": box[0], "phi_box_lo": box[1], "phi_box_hi": box[2],
+                    "assumes": "a constant stopping rate per d beyond l*, pooled over P*"})
         out.append(row)
     return out
 
