@@ -58,6 +58,22 @@ def closed_tallies(records: list[dict[str, Any]], scene: str, bed_fail_runs: int
     return {p: t for p, t in tallies.items() if sampling.bed_fails(t, design)}
 
 
+def _scene_runs(study: Study, store: Store, thetas: dict[tuple[str, int], float | None],
+                versions: dict[str, str], tilt: bool) -> list[Task]:
+    """The runs of each (engine, packing) at its theta_a, none where its tilt failed; the
+    records of points its theta_a makes invalid are stored (they fail without running)."""
+    tasks: list[Task] = []
+    for (e, seed), theta in thetas.items():
+        if theta is None and tilt:  # that packing's tilt run failed: logged by theta_of
+            continue
+        ok, refused = scene_tasks(study, e, seed, theta, versions[e])
+        tasks += ok
+        for record in refused:
+            if not store.has(record["id"]):
+                store.put(record)
+    return tasks
+
+
 def _run_by_packing(study: Study, versions: dict[str, str], pool: Pool, store: Store,
                     retry_failed: bool, timeout_s: float, quiet: bool,
                     log: Callable[[str], None]) -> None:
@@ -75,17 +91,10 @@ def _run_by_packing(study: Study, versions: dict[str, str], pool: Pool, store: S
         run_tasks(pool, todo, store, timeout_s, progress, log, study.nprocs)
         if procs.stopping():
             break
-        tasks: list[Task] = []
-        for i, e in enumerate(engines):
-            theta = theta_of(store, tilts[i], log) if tilt else fixed
-            if theta is None and tilt:  # that packing's tilt run failed: logged (its
-                continue                   # points leave the total with the line below)
-            ok, refused = scene_tasks(study, e, seed, theta, versions[e])
-            tasks += ok
-            for record in refused:
-                if not store.has(record["id"]):
-                    store.put(record)
-        todo = pending(tasks, store, retry_failed)
+        thetas = {(e, seed): theta_of(store, tilts[i], log) if tilt else fixed
+                  for i, e in enumerate(engines)}
+        # a packing whose tilt failed (logged) has no runs: its points leave the total below
+        todo = pending(_scene_runs(study, store, thetas, versions, tilt), store, retry_failed)
         progress.total -= per_packing - len(todo)
         run_tasks(pool, todo, store, timeout_s, progress, log, study.nprocs)
         if procs.stopping():
@@ -233,16 +242,8 @@ def _study(study: Study, store: Store, workers: int | None, retry_failed: bool,
         fixed_theta = None if study.theta_a in ("tilt", None) else float(study.theta_a)
         thetas = {(t.engine, t.seed): theta_of(store, t, log) for t in tilts} if tilts else \
             {(e, s): fixed_theta for e in engines for s in seeds}
-        tasks: list[Task] = []
-        for (e, s), theta in thetas.items():
-            if theta is None and tilts:  # that packing's tilt run failed: logged above
-                continue
-            ok, refused = scene_tasks(study, e, s, theta, versions[e])
-            tasks += ok
-            for record in refused:
-                if not store.has(record["id"]):
-                    store.put(record)
-        todo = pending(tasks, store, retry_failed)
+        todo = pending(_scene_runs(study, store, thetas, versions, bool(tilts)), store,
+                       retry_failed)
         progress.total = progress.done + len(todo)
         if study.bed_fail_runs:
             _run_closing(study, pool, todo, store, timeout_s, progress, log)
