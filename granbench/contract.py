@@ -15,6 +15,10 @@ from typing import Any
 # planes in an open box
 DOMAINS = ("packed_bed", "layer_2d", "periodic_cube", "free")
 TABLES = ("grains", "series", "particles")
+# the two ways an engine keeps Mindlin's no-slip spring (engines/<name>.toml
+# tangential_history, the impact deck's `tangential_history`): a displacement times the
+# current kt, or the elastic force grown by kt per increment
+TANGENTIAL_HISTORIES = ("total", "incremental")
 
 
 def words(domain: str, writes: tuple[str, ...], series: tuple[str, ...] = (),

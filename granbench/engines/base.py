@@ -26,15 +26,13 @@ from typing import Any
 
 import pandas as pd
 
+from granbench.contract import TANGENTIAL_HISTORIES
 from granbench.errors import InputError
 from granbench.render import write_deck
 from granbench.resources import descriptors_dir
 from granbench.runner import ProcessOutcome, RunStatus, classify, execute, tail
 
 MAX_PROCS = 1024  # processes (MPI ranks) or threads per run
-
-TANGENTIAL_HISTORIES = ("total", "incremental")  # granbench.reference.contacts
-
 
 @dataclass(frozen=True)
 class Descriptor:

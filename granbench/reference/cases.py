@@ -16,9 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from granbench.contract import TANGENTIAL_HISTORIES
 from granbench.errors import InputError
 from granbench.reference import inputs, particles, timestep
-from granbench.reference.contacts import TANGENTIAL, ContactLaw, Material
+from granbench.reference.contacts import ContactLaw, Material
 from granbench.reference.simulation import Simulation
 from granbench.reference.walls import PlaneWall
 
@@ -62,9 +63,9 @@ def laws(ctx: dict[str, Any]) -> tuple[ContactLaw, ContactLaw]:
     mu_r = float(ctx.get("rolling_friction", 0.0))
     history = ctx.get("tangential_history", "native")
     history = "total" if history == "native" else history  # LIGGGHTS' form
-    if history not in TANGENTIAL:
+    if history not in TANGENTIAL_HISTORIES:
         raise InputError("tangential_history", f"{history!r} is not allowed; allowed: one of "
-                         + ", ".join(TANGENTIAL))
+                         + ", ".join(TANGENTIAL_HISTORIES))
     pair = ContactLaw.between(model, grain, grain, beta, mu, mu_r, kn=float(ctx["hooke_kn"]),
                               tangential=history)
     plane = ContactLaw.between(model, grain, wall, beta, mu, mu_r,

@@ -36,10 +36,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from granbench.contract import TANGENTIAL_HISTORIES
 from granbench.reference.vec import cross_vs, cross_vv, dot
 
 SQRT_5_6 = math.sqrt(5.0 / 6.0)
-TANGENTIAL = ("total", "incremental")
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,7 @@ class ContactLaw:
                  + 2 * (2 - b.poisson) * (1 + b.poisson) / b.young)
         if model not in ("hertz", "hooke"):
             raise ValueError(f"unknown contact model {model!r}")
-        if tangential not in TANGENTIAL:
+        if tangential not in TANGENTIAL_HISTORIES:
             raise ValueError(f"unknown tangential history {tangential!r}")
         if not 0.0 <= damping < 1.0:
             raise ValueError(f"damping ratio {damping!r} outside [0, 1)")

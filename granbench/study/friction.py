@@ -294,8 +294,7 @@ def drag_findings(runs: pd.DataFrame, diameter_m: float, slower: pd.DataFrame | 
     if slower is not None:
         rows = speed_check(runs, slower)
         out["speed"] = {"slower_sqrt_gd": slower_speed, "rows": rows,
-                        "all_within": bool(rows and all(r["within"] for r in rows)),
-                        "any_moved": any(r["verdict"] == "moved" for r in rows)}
+                        "all_within": bool(rows and all(r["within"] for r in rows))}
     return out
 
 
