@@ -190,6 +190,25 @@ def test_engine_list_and_engine_option(tmp_path):
     assert len(ids) == 4
 
 
+def test_bed_parameter_swept_with_tilt_is_refused(tmp_path):
+    """Each packing gets one tilt run, on the first point's bed: a swept bed parameter would
+    give every other value that bed's theta_a (a silently wrong Delta-theta)."""
+    text = TINY.replace("theta_a = 28.0", 'theta_a = "tilt"').replace(
+        "young_pa = 5.0e6\n", "").replace("p_star = [0.2, 5.0]",
+                                          "p_star = [0.2, 5.0]\nyoung_pa = [5.0e6, 5.0e7]")
+    with pytest.raises(InputError) as info:
+        spec.load(write(tmp_path, text))
+    assert str(info.value).startswith("s.toml: grid.young_pa: a bed parameter cannot be swept")
+    # with a given theta_a the same sweep is a plain grid (no tilt to share)
+    fixed = spec.load(write(tmp_path, text.replace('theta_a = "tilt"', "theta_a = 28.0")))
+    assert len(fixed.points()) == 4
+    # a plate parameter is not the bed's: swept with tilts as before
+    plate = spec.load(write(tmp_path, TINY.replace("theta_a = 28.0", 'theta_a = "tilt"')
+                            .replace("p_star = [0.2, 5.0]",
+                                     "p_star = [0.2, 5.0]\nslider_friction = [0.3, 0.4]")))
+    assert len(plate.points()) == 4
+
+
 def test_bad_engine_list_through_the_cli_runs_nothing(tmp_path):
     path = write(tmp_path, MULTI.replace('"yade"]', '"yade", "yade"]'))
     p = subprocess.run([sys.executable, "-m", "granbench", "run", str(path), "--out",

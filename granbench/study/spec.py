@@ -303,6 +303,12 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
                            "see `granbench params " + scene + "`")
     if not grid:
         raise _err(path, "grid", "empty grid: give at least one parameter with a list of values")
+    if theta_a == "tilt":  # one tilt per packing, on the first point's bed
+        swept = sorted(set(grid) & bed_names)
+        if swept:
+            raise _err(path, f"grid.{swept[0]}", "a bed parameter cannot be swept with "
+                       "theta_a = \"tilt\" (each packing gets one tilt run, on one bed); set "
+                       "it in [fixed] and make one study per value")
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
             raise _err(path, f"grid.{key}", "expected a non-empty list of values")
