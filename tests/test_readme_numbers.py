@@ -40,7 +40,14 @@ def _sampling() -> list[str]:
     bound = fam["window"]["oracle_run_ratio_median_p5_p95"][0]
     return [f"{fam['window']['run_ratio_mean']:.1f}x (wide window",
             f"{fam['island']['run_ratio_mean']:.1f}x (islands)",
-            f"a median {bound:.2f}x on the window"]
+            f"a median {bound:.2f}x on the window", _sampling_real()]
+
+
+def _sampling_real() -> str:
+    r = _json("bench/results/sampling_real.json")
+    i = r["interp"]
+    return (f"{r['run_ratio_median']:.2f}x, error ratio "
+            + _interval(i["error_ratio"], *i["error_ratio_95ci"], ".2f"))
 
 
 def _drag() -> list[str]:

@@ -1,5 +1,6 @@
 """python3 -m granbench.bench stability|overhead|accuracy [--quick] [--engine E ...] [--out DIR]
                              sampling [--quick] [--reps N] [--workers N] [--out DIR]
+                             sampling --real STUDY_DIR [--reps N] [--out DIR]
                              accuracy --scene tilt|point-load|drag|slider|all [--knob K] [--seeds N]
                              report [--results DIR] [--out DIR]
 
@@ -16,7 +17,9 @@ writes scene_accuracy.csv / .json / .png. Default engine: LIGGGHTS (else the ref
 the full configuration takes about an hour of one core.
 sampling: adaptive against full-factorial sampling on synthetic sliding-probability surfaces
 (no engine; the edge fit makes it minutes): iso-line error, runs, missed sliding; writes
-sampling.json / .csv.
+sampling.json / .csv. sampling --real: the same on a surface shaped like a committed adaptive
+study's (its records as the truth, its own design replayed; seconds per 100 repetitions);
+writes sampling_real.json.
 faults: kill -9, Ctrl-C and SIGTERM at random moments, full / read-only disks, damaged
 records and fuzzed study files against small reference studies (and LIGGGHTS once installed);
 writes faults.json with the counts (engines left running, records lost, tracebacks).
@@ -79,9 +82,26 @@ def parser() -> argparse.ArgumentParser:
                     help="accuracy --scene: packings per point (default 6, quick 2)")
     ap.add_argument("--reps", type=int, default=None,
                     help="sampling: random surfaces per family (default 400, quick 40)")
+    ap.add_argument("--real", type=Path, default=None,
+                    help="sampling: a committed adaptive study directory whose records are "
+                    "the truth (sampling_real.json)")
     ap.add_argument("--workers", type=int, default=1,
                     help="sampling: processes running the settings side by side (default 1)")
     return ap
+
+
+def _sampling_real(study_dir: Path, reps: int, out: Path, log) -> int:
+    from granbench.bench import sampling_real
+
+    if not (study_dir / "study.json").is_file():
+        raise InputError("--real", f"{study_dir}: no study.json there (a study directory)")
+    doc = sampling_real.run(study_dir, reps)
+    log(sampling_real.summary_line(doc))
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "sampling_real.json"
+    path.write_text(json.dumps(doc, indent=1))
+    log(str(path))
+    return 0
 
 
 def _engines(names: list[str] | None, log) -> list:
@@ -172,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise InputError("--reps", f"{reps}; allowed: >= 1")
             if args.workers < 1:
                 raise InputError("--workers", f"{args.workers}; allowed: >= 1")
+            if args.real is not None:
+                return _sampling_real(args.real, reps, args.out, log)
             return sampling.main(reps, args.out, log, workers=args.workers)
         if args.command == "faults":
             return _faults(args, log)
