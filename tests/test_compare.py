@@ -118,6 +118,26 @@ def test_point_load_thresholds_compared_as_means(tmp_path):
         == pytest.approx(15.0, rel=0.15)
 
 
+def test_drag_runs_without_a_steady_state_are_not_averaged(tmp_path):
+    """A drag run with no steady state still has a mu (its start-up's): compare counts it as
+    undecided, and the means hold the steady runs only."""
+    def drag(mu: float):
+        def run(point, rng):
+            steady = rng.random() < 0.75
+            return {"mu": mu + rng.normal(0, 0.01) if steady else 5.0,
+                    "outcome": "steady" if steady else "undecided", **point}
+        return run
+    store = synthetic_study(tmp_path / "s", {"liggghts": drag(0.30), "yade": drag(0.32)},
+                            scene="drag", grid={"p_star": [0.1, 3.0]}, packings=12, seed=3)
+    c = compare_tables(store)
+    assert c.value == "mu"
+    pts = c.points.set_index(["engine", "p_star"])
+    assert (pts.undecided > 0).any() and (pts.n + pts.undecided == 12).all()
+    assert pts.mu[("liggghts", 0.1)] == pytest.approx(0.30, abs=0.01)
+    assert pts.mu[("yade", 3.0)] == pytest.approx(0.32, abs=0.01)
+    assert not c.agreement.agree.any()  # 0.02 apart, read to +-0.005
+
+
 def test_write_compare_page_png_and_csv(tmp_path):
     root = tmp_path / "s"
     synthetic_study(root, {"liggghts": bell, "reference": bell}, packings=3)

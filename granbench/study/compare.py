@@ -43,6 +43,7 @@ from granbench.study.spec import tilt_kind
 from granbench.study.store import Store
 
 ALPHA = 0.05
+NOT_DECIDED = ("undecided", "bed_failed")
 Z = 1.96
 # the quantity compared per scene: (column, label), from the scenes' registry
 QUANTITY = {s.name: s.quantity for s in registry.SCENES.values() if s.quantity}
@@ -144,6 +145,13 @@ def _means(runs: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame:
     rows = []
     for point, g in runs.groupby(keys + ["engine"], sort=True):
         ok = g[g.status == "ok"]
+        # a run that decided nothing (a drag with no steady state, a layer that failed
+        # before loading) may still carry a number: it is counted apart, never averaged
+        if "outcome" in ok:
+            undecided = ok.outcome.isin(NOT_DECIDED)
+            n_undecided, ok = int(undecided.sum()), ok[~undecided]
+        else:
+            n_undecided = 0
         v = pd.to_numeric(ok.get(value, pd.Series(dtype=float)), errors="coerce")
         v = v[v.abs() < math.inf]
         mean = v.mean()
@@ -152,7 +160,7 @@ def _means(runs: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame:
                      value: mean, f"{value}_std": v.std(ddof=1) if len(v) > 1 else math.nan,
                      f"{value}_se": se, f"{value}_lo": mean - Z * se if se == se else mean,
                      f"{value}_hi": mean + Z * se if se == se else mean,
-                     "failed": len(g) - len(ok)})
+                     "undecided": n_undecided, "failed": int((g.status != "ok").sum())})
     return pd.DataFrame(rows)
 
 
