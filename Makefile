@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade lammps
 
-.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report drag-report point-load-report compare clean
+.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report fig3a-long-report sinkage-report drag-engines-report drag-report point-load-report compare clean
 
 setup: engines install
 
@@ -40,7 +40,8 @@ paper:
 	$(MAKE) fig3a-report
 
 # The committed studies' figures, tables and findings, rebuilt from data/ without an engine.
-paper-report: fig3a-report fig3a-travel-report drag-report point-load-report
+paper-report: fig3a-report fig3a-travel-report fig3a-long-report drag-report point-load-report \
+  drag-engines-report sinkage-report
 
 fig3a-report:
 	$(PYTHON) -m granbench report data/paper-fig3a
@@ -56,6 +57,29 @@ fig3a-travel-report:
 	cp data/fig3a-travel/report/phi.csv docs/fig3a-travel/
 	$(PYTHON) -m granbench findings data/fig3a-travel \
 	  --json docs/fig3a-travel/findings.json > docs/fig3a-travel/findings.txt
+
+# the Delta-theta 6-10 rows on a 60 d bed at l* = 40 d
+fig3a-long-report:
+	$(PYTHON) -m granbench report data/fig3a-long
+	mkdir -p docs/fig3a-long
+	cp data/fig3a-long/report/diagram.png data/fig3a-long/report/phi.csv docs/fig3a-long/
+	$(PYTHON) -m granbench findings data/fig3a-long --drag data/drag \
+	  --json docs/fig3a-long/findings.json > docs/fig3a-long/findings.txt
+
+# heavy-plate tracks at two grain stiffnesses
+sinkage-report:
+	$(PYTHON) -m granbench report data/sinkage-stiffness
+	mkdir -p docs/sinkage-stiffness
+	cp data/sinkage-stiffness/report/phi.csv docs/sinkage-stiffness/
+	$(PYTHON) -m granbench findings data/sinkage-stiffness \
+	  --json docs/sinkage-stiffness/findings.json > docs/sinkage-stiffness/findings.txt
+
+# mu(P*) on the three engines
+drag-engines-report:
+	$(PYTHON) -m granbench compare data/drag-engines
+	mkdir -p docs/drag-engines
+	cp data/drag-engines/compare/points.csv data/drag-engines/compare/agreement.csv \
+	  docs/drag-engines/
 
 drag-report:
 	$(PYTHON) -m granbench report data/drag

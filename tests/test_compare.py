@@ -113,7 +113,7 @@ def test_point_load_thresholds_compared_as_means(tmp_path):
                             scene="point-load", grid={"delta_theta_deg": [1.0, 4.0]})
     c = compare_tables(store)
     assert c.value == "p_star" and c.keys == ["delta_theta_deg"]
-    assert (c.agreement.test == "z on means").all() and not c.agreement.agree.any()
+    assert (c.agreement.test == "Welch t").all() and not c.agreement.agree.any()
     assert c.points.set_index(["engine", "delta_theta_deg"]).p_star[("reference", 4.0)] \
         == pytest.approx(15.0, rel=0.15)
 

@@ -1,14 +1,15 @@
 """Engine comparison of one study directory whose records come from several engines.
 
 Per grid point and engine: the study's measured quantity with an interval (slider: sliding
-probability, Wilson 95 %; point-load: threshold P*; drag: mu; both mean +- 1.96 standard
-errors over packings). Per point and pair of engines an agreement flag:
+probability, Wilson 95 %; point-load: threshold P*; drag: mu; both the mean over packings with
+its 95 % t interval, runs that decided nothing counted apart). Per point and pair of engines an
+agreement flag:
 
 - proportions (slider): two-sided Fisher exact test of the two engines' slid/ok counts, agree
   when p >= 0.05 (exact at the few packings a study has, where a normal two-proportion test
   is not valid); whether the Wilson intervals overlap is reported beside it;
-- means (point-load, drag): agree when |difference| <= 1.96 sqrt(se_a^2 + se_b^2) (a z test at
-  5 %); not testable (agree empty) with fewer than two packings on either side.
+- means (point-load, drag): Welch's t test (scipy), agree when p >= 0.05; not testable (agree
+  empty) with fewer than two packings on either side.
 
 Slider studies are also tested over the whole grid at once (granbench.study.agreement): one
 logistic regression of the decided outcomes on Delta-theta and log10 P* with an engine term, its
@@ -33,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
+from scipy import stats
 
 from granbench import html_page
 from granbench.errors import InputError
@@ -44,7 +46,6 @@ from granbench.study.store import Store
 
 ALPHA = 0.05
 NOT_DECIDED = ("undecided", "bed_failed")
-Z = 1.96
 # the quantity compared per scene: (column, label), from the scenes' registry
 QUANTITY = {s.name: s.quantity for s in registry.SCENES.values() if s.quantity}
 
@@ -156,10 +157,12 @@ def _means(runs: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame:
         v = v[v.abs() < math.inf]
         mean = v.mean()
         se = v.std(ddof=1) / math.sqrt(len(v)) if len(v) > 1 else math.nan
+        # 95 % t interval: with 3-6 packings a normal quantile would be a third too narrow
+        half = float(stats.t.ppf(0.975, len(v) - 1)) * se if se == se else 0.0
         rows.append({**dict(zip(keys + ["engine"], point, strict=True)), "n": len(v),
                      value: mean, f"{value}_std": v.std(ddof=1) if len(v) > 1 else math.nan,
-                     f"{value}_se": se, f"{value}_lo": mean - Z * se if se == se else mean,
-                     f"{value}_hi": mean + Z * se if se == se else mean,
+                     f"{value}_se": se, f"{value}_lo": mean - half,
+                     f"{value}_hi": mean + half,
                      "undecided": n_undecided, "failed": int((g.status != "ok").sum())})
     return pd.DataFrame(rows)
 
@@ -177,12 +180,14 @@ def _pairs(points: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame:
                 p = fisher_exact(ra["slid"], ra["n"], rb["slid"], rb["n"])
                 agree = bool(p >= ALPHA) if p == p else None
                 test = "Fisher exact"
-            else:
-                se = math.hypot(ra[f"{value}_se"], rb[f"{value}_se"])
-                diff = abs(ra[value] - rb[value])
-                p = math.erfc(diff / se / math.sqrt(2)) if se > 0 else math.nan
-                agree = bool(diff <= Z * se) if se == se and se > 0 else None
-                test = "z on means" if agree is not None else "n < 2: not testable"
+            else:  # Welch's t test on the two engines' means (unequal spreads)
+                testable = min(ra["n"], rb["n"]) > 1 and ra[f"{value}_std"] + rb[
+                    f"{value}_std"] > 0
+                p = float(stats.ttest_ind_from_stats(
+                    ra[value], ra[f"{value}_std"], ra["n"], rb[value], rb[f"{value}_std"],
+                    rb["n"], equal_var=False).pvalue) if testable else math.nan
+                agree = bool(p >= ALPHA) if testable else None
+                test = "Welch t" if testable else "n < 2: not testable"
             rows.append({**dict(zip(keys, values, strict=True)), "engine_a": a,
                          "engine_b": b, f"{value}_a": ra[value], f"{value}_b": rb[value],
                          "n_a": ra["n"], "n_b": rb["n"], "test": test, "p_value": p,
