@@ -74,6 +74,41 @@ def test_findings_recover_the_known_window_track_and_arrest(tmp_path):
         30.0 - math.degrees(math.atan(0.40)))
 
 
+def test_a_swept_material_key_gets_its_own_findings_and_the_tracks_compared(tmp_path, capsys):
+    """A grid sweeping the grains' stiffness: pooled, a window at one stiffness and none at
+    the other would read as a half-full window; per value each is its own, and the tracks are
+    compared per P* (the stiff grains here sink half as deep)."""
+    root = tmp_path / "s"
+    root.mkdir()
+    (root / "study.json").write_text(json.dumps({
+        "name": "stiff", "scene": "slider", "engine": "liggghts", "repeats": 4,
+        "theta_a": 29.0, "fixed": {"diameter_m": D, "sigma_star": 30.0},
+        "grid": {"young_pa": [1e7, 1e8], "delta_theta_deg": [5.0], "p_star": P_GRID}}))
+    store, i = Store(root), 0
+    rng = np.random.default_rng(0)
+    for young, ratio in ((1e7, TRACK), (1e8, TRACK / 2)):
+        for s in range(4):
+            for p in P_GRID:
+                out = "slid" if young == 1e7 and WINDOW[p] else "stopped"
+                depth = ratio * p * D * (1 + 0.05 * rng.standard_normal())
+                store.put(_record(i := i + 1, "slider", {"delta_theta_deg": 5.0, "p_star": p,
+                                                         "young_pa": young},
+                                  {"outcome": out, "track_depth_m": depth,
+                                   "distance_d": 10.0 if out == "slid" else 1.0}, s))
+    f = from_study(root)
+    assert f["swept"] == ["young_pa"] and "window" not in f
+    soft, stiff = f["by"]
+    assert soft["values"] == {"young_pa": 1e7} and soft["window"][0]["bounded"]
+    assert not stiff["window"][0]["bounded"] and stiff["window"][0]["phi_max"] == 0.0
+    assert soft["track"]["ratio"] == pytest.approx(TRACK, rel=0.05)
+    assert stiff["track"]["ratio"] == pytest.approx(TRACK / 2, rel=0.05)
+    diff = {r["p_star"]: r for r in f["track_difference"]}
+    assert diff[10.0]["ratio"] == pytest.approx(0.5, rel=0.1) and diff[10.0]["welch_p"] < 1e-3
+    assert main(["findings", str(root)]) == 0
+    text = capsys.readouterr().out
+    assert "young_pa = 1e+07:" in text and "track depth at P* 10:" in text
+
+
 def test_undecided_and_failed_beds_are_counted_apart_never_as_stopped(tmp_path):
     plain = from_study(synthetic_study(tmp_path / "a").root)
     noisy = from_study(synthetic_study(tmp_path / "b", extra_undecided=3).root)

@@ -86,6 +86,28 @@ def track_fit(dec: pd.DataFrame, diameter_m: float) -> dict[str, Any]:
             "per_p_star": per.to_dict("records")}
 
 
+def track_difference(runs: pd.DataFrame, key: str, diameter_m: float) -> list[dict[str, Any]]:
+    """Per P*, the decided runs' track depth [d] at the two values of `key`: means, their
+    ratio, Welch's t test (scipy) of the difference."""
+    from scipy import stats
+
+    dec = decided(runs)
+    a, b = sorted(dec[key].unique())
+    rows = []
+    for p, g in dec.groupby("p_star", sort=True):
+        da = g[g[key] == a].track_depth_m.to_numpy(float) / diameter_m
+        db = g[g[key] == b].track_depth_m.to_numpy(float) / diameter_m
+        if not len(da) or not len(db):
+            continue
+        test = (stats.ttest_ind(db, da, equal_var=False) if min(len(da), len(db)) > 1
+                and (da.std() + db.std()) > 0 else None)
+        rows.append({"p_star": float(p), key: [float(a), float(b)], "n": [len(da), len(db)],
+                     "depth_d": [float(da.mean()), float(db.mean())],
+                     "ratio": float(db.mean() / da.mean()) if da.mean() > 0 else math.nan,
+                     "welch_p": float(test.pvalue) if test is not None else math.nan})
+    return rows
+
+
 def _arrest_log_p(xs: np.ndarray, phi: np.ndarray, level: float) -> tuple[float, str]:
     """log10 P* where phi falls back through `level` above its maximum: (x, kind) with kind
     'crossing', 'above_grid' (never falls: a lower bound at the grid's top) or 'none'."""
@@ -196,10 +218,26 @@ def from_study(root: Path) -> dict[str, Any]:
     defaults = SliderParams()
     fixed = spec.get("fixed", {})
     contact = float(fixed.get("slider_friction", defaults.slider_friction))
-    out = findings(runs, theta_a, float(fixed.get("sigma_star", defaults.sigma_star)),
-                   GLUED_BED_FRICTION if contact == defaults.slider_friction else None,
-                   float(fixed.get("diameter_m", defaults.diameter_m)),
-                   float(fixed.get("l_star", defaults.l_star)))
+    diameter = float(fixed.get("diameter_m", defaults.diameter_m))
+
+    def of(sub: pd.DataFrame, friction: float) -> dict[str, Any]:
+        return findings(sub, theta_a, float(fixed.get("sigma_star", defaults.sigma_star)),
+                        GLUED_BED_FRICTION if friction == defaults.slider_friction else None,
+                        diameter, float(fixed.get("l_star", defaults.l_star)))
+    # a grid that sweeps more than Delta-theta and P* (a stiffness, a friction) gets its
+    # findings per value: pooled over them the window or the tracks would mix materials
+    swept = sorted(set(spec.get("grid", {})) - {"delta_theta_deg", "p_star"})
+    if swept:
+        out: dict[str, Any] = {"theta_a_deg": theta_a, "swept": swept, "by": []}
+        for values, sub in runs.groupby(swept, sort=True):
+            at = dict(zip(swept, values if isinstance(values, tuple) else (values,),
+                          strict=True))
+            out["by"].append({"values": at, **of(sub, float(at.get("slider_friction",
+                                                                    contact)))})
+        if len(swept) == 1 and len(out["by"]) == 2:
+            out["track_difference"] = track_difference(runs, swept[0], diameter)
+    else:
+        out = of(runs, contact)
     if len(tilts):
         out["theta_a_spread_deg"] = float(ok.std(ddof=1)) if len(ok) > 1 else math.nan
         out["packings"] = int(len(ok))
@@ -222,7 +260,36 @@ def cost(runs: pd.DataFrame, tilts: pd.DataFrame) -> dict[str, Any]:
 
 
 def lines(f: dict[str, Any]) -> list[str]:
-    """The findings as plain text lines, claim by claim, beside the paper's value."""
+    """The findings as plain text lines, claim by claim, beside the paper's value (per value
+    of the swept keys when the grid sweeps more than Delta-theta and P*)."""
+    if "by" not in f:
+        return _lines(f)
+    out = [f"findings per value of {', '.join(f['swept'])} (theta_a "
+           f"{num(f['theta_a_deg'], '.2f')} deg):"]
+    for g in f["by"]:
+        out.append(", ".join(f"{k} = {v:g}" for k, v in g["values"].items()) + ":")
+        out += ["  " + line for line in _lines(g)]
+    for r in f.get("track_difference", []):
+        (key,) = f["swept"]
+        out.append(f"track depth at P* {r['p_star']:g}: {r['depth_d'][0]:.3g} d ({key} "
+                   f"{r[key][0]:g}, {r['n'][0]} runs) against {r['depth_d'][1]:.3g} d "
+                   f"({r[key][1]:g}, {r['n'][1]} runs): ratio {num(r['ratio'], '.2f')}, "
+                   f"Welch p {num(r['welch_p'], '.2g')}")
+    k = f.get("cost")
+    if k:
+        out.append(_cost_line(k))
+    return out
+
+
+def _cost_line(k: dict[str, Any]) -> str:
+    where = ", ".join(f"{o} {h:.2f}" for o, h in sorted(k["hours_by_outcome"].items()))
+    return (f"cost: {k['engine_hours']:.2f} engine-hours (one core per run): "
+            f"{k['tilts']} tilts {k['tilt_hours']:.2f}; {k['slider_runs']} slider runs "
+            f"(median {num(k['median_run_s'], '.0f')} s) by outcome: {where}"
+            + (f"; failed {k['failed_hours']:.2f}" if k["failed_hours"] else ""))
+
+
+def _lines(f: dict[str, Any]) -> list[str]:
     c = f["counts"]
     out = [f"theta_a {num(f['theta_a_deg'], '.2f')} deg (sd over packings "
            f"{num(f.get('theta_a_spread_deg'), '.2f')}), Sigma* {f['sigma_star']:g}; decided "
@@ -261,9 +328,5 @@ def lines(f: dict[str, Any]) -> list[str]:
                    f" beyond it {a['slid_beyond']} of {a['runs_beyond']} decided runs slid")
     k = f.get("cost")
     if k:
-        where = ", ".join(f"{o} {h:.2f}" for o, h in sorted(k["hours_by_outcome"].items()))
-        out.append(f"cost: {k['engine_hours']:.2f} engine-hours (one core per run): "
-                   f"{k['tilts']} tilts {k['tilt_hours']:.2f}; {k['slider_runs']} slider runs "
-                   f"(median {num(k['median_run_s'], '.0f')} s) by outcome: {where}"
-                   + (f"; failed {k['failed_hours']:.2f}" if k["failed_hours"] else ""))
+        out.append(_cost_line(k))
     return out
