@@ -15,7 +15,8 @@ from granbench.study.mobile_line import from_studies
 from granbench.study.store import Store
 
 ROOT = Path(__file__).resolve().parent.parent
-STUDIES = ["paper-fig3a", "fig3a-travel"]
+STUDIES = ["paper-fig3a", "fig3a-travel", "sinkage-stiffness"]
+WITH_DRAG = {"paper-fig3a", "fig3a-long"}  # `make fig3a-report` etc.: findings --drag data/drag
 
 
 def _close(a, b, path="") -> None:
@@ -56,10 +57,12 @@ def test_committed_study_rebuilds_its_findings_and_phi_table(study):
     assert not (data / "records").is_dir() or not list((data / "records").glob("*.json")), \
         "loose records: run `granbench pack` before committing"
     f = from_study(data)
-    if study == "paper-fig3a":  # `make fig3a-report`: with the drag study's mu(P*) line
+    if study in WITH_DRAG:  # with the drag study's mu(P*) line
         f["mobile_line"] = from_studies(data, ROOT / "data" / "drag", f["theta_a_deg"])
     runs = Store(data).table("slider")
-    _rebuilds(f, sliding_probability(runs, ["delta_theta_deg", "p_star"]), docs, "phi.csv")
+    grid = json.loads((data / "study.json").read_text())["grid"]
+    keys = ["delta_theta_deg", "p_star"] + sorted(set(grid) - {"delta_theta_deg", "p_star"})
+    _rebuilds(f, sliding_probability(runs, keys), docs, "phi.csv")
 
 
 def test_committed_drag_study_rebuilds_its_findings_and_mu_table():

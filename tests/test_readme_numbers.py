@@ -50,6 +50,12 @@ def _sampling_real() -> str:
             + _interval(i["error_ratio"], *i["error_ratio_95ci"], ".2f"))
 
 
+def _sinkage() -> list[str]:
+    rows = _json("docs/sinkage-stiffness/findings.json")["track_difference"]
+    heavy = max(rows, key=lambda r: r["p_star"])
+    return [f"10x stiffer grains keep {heavy['ratio']:.2f} of it"]
+
+
 def _drag() -> list[str]:
     f = _json("docs/drag/findings.json")
     m, e, t, c = f["minimum"], f["ends"], f["track"], f["counts"]
@@ -163,10 +169,10 @@ def _slurm() -> list[str]:
             f"{m['down_s']:.1f} s"]
 
 
-@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _fig3a, _point_load,
-                                    _faults, _engines, _slurm],
-                         ids=["calibration", "sampling", "drag", "paper-fig3a", "point-load",
-                              "faults", "engines", "slurm"])
+@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _fig3a, _sinkage,
+                                    _point_load, _faults, _engines, _slurm],
+                         ids=["calibration", "sampling", "drag", "paper-fig3a", "sinkage",
+                              "point-load", "faults", "engines", "slurm"])
 def test_the_readme_quotes_the_results_files(source):
     missing = [s for s in source() if " ".join(s.split()) not in README]
     assert not missing, f"README.md does not quote (stale?): {missing}"

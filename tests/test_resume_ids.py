@@ -21,7 +21,7 @@ from granbench.study.store import Store
 from granbench.study.tasks import point_task, scene_tasks, theta_of, tilt_task
 
 ROOT = Path(__file__).resolve().parent.parent
-COMPLETE = ["drag", "drag-slow", "fig3a-travel"]
+COMPLETE = ["drag", "drag-slow", "fig3a-travel", "sinkage-stiffness"]
 PARTIAL = ["point-load", "slider-friction"]
 ADAPTIVE = ["paper-fig3a"]
 
@@ -32,8 +32,8 @@ def _load(name: str):
     records = store.records()
     assert records, f"data/{name} holds no records"
     versions = {(r["engine"], r["engine_version"]) for r in records}
-    assert len(versions) == 1, versions
-    return study, store, records, versions.pop()
+    assert len({e for e, _ in versions}) == len(versions), versions  # one build per engine
+    return study, store, records, sorted(versions)
 
 
 def _expanded(study, store, engine: str, version: str) -> tuple[set[str], set[str]]:
@@ -57,8 +57,11 @@ def _expanded(study, store, engine: str, version: str) -> tuple[set[str], set[st
 
 @pytest.mark.parametrize("name", COMPLETE + PARTIAL)
 def test_a_grid_study_expands_to_the_committed_ids(name):
-    study, store, records, (engine, version) = _load(name)
-    tilts, runs = _expanded(study, store, engine, version)
+    study, store, records, versions = _load(name)
+    tilts, runs = set(), set()
+    for engine, version in versions:  # a study on several engines: each its own runs
+        t, r = _expanded(study, store, engine, version)
+        tilts, runs = tilts | t, runs | r
     stored_runs = {r["id"] for r in records if r["kind"] == study.scene}
     stored_tilts = {r["id"] for r in records if r["kind"] != study.scene}
     assert stored_tilts == tilts
@@ -70,7 +73,7 @@ def test_a_grid_study_expands_to_the_committed_ids(name):
 
 @pytest.mark.parametrize("name", ADAPTIVE)
 def test_every_adaptive_record_gets_its_id_back(name):
-    study, store, records, (engine, version) = _load(name)
+    study, store, records, [(engine, version)] = _load(name)
     thetas = {}
     for seed in range(study.repeats):
         t = tilt_task(study, engine, seed, version)

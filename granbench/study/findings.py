@@ -101,9 +101,16 @@ def track_difference(runs: pd.DataFrame, key: str, diameter_m: float) -> list[di
             continue
         test = (stats.ttest_ind(db, da, equal_var=False) if min(len(da), len(db)) > 1
                 and (da.std() + db.std()) > 0 else None)
+        lo = hi = math.nan
+        if test is not None and (da > 0).all():  # bootstrap over the runs of both sides
+            ci = stats.bootstrap((da, db), lambda x, y: np.mean(y) / np.mean(x),
+                                 vectorized=False, n_resamples=2000, method="percentile",
+                                 random_state=np.random.default_rng(0)).confidence_interval
+            lo, hi = float(ci.low), float(ci.high)
         rows.append({"p_star": float(p), key: [float(a), float(b)], "n": [len(da), len(db)],
                      "depth_d": [float(da.mean()), float(db.mean())],
                      "ratio": float(db.mean() / da.mean()) if da.mean() > 0 else math.nan,
+                     "ratio_lo": lo, "ratio_hi": hi,
                      "welch_p": float(test.pvalue) if test is not None else math.nan})
     return rows
 
@@ -273,7 +280,8 @@ def lines(f: dict[str, Any]) -> list[str]:
         (key,) = f["swept"]
         out.append(f"track depth at P* {r['p_star']:g}: {r['depth_d'][0]:.3g} d ({key} "
                    f"{r[key][0]:g}, {r['n'][0]} runs) against {r['depth_d'][1]:.3g} d "
-                   f"({r[key][1]:g}, {r['n'][1]} runs): ratio {num(r['ratio'], '.2f')}, "
+                   f"({r[key][1]:g}, {r['n'][1]} runs): ratio {num(r['ratio'], '.2f')} "
+                   f"[{num(r['ratio_lo'], '.2f')}, {num(r['ratio_hi'], '.2f')}], "
                    f"Welch p {num(r['welch_p'], '.2g')}")
     k = f.get("cost")
     if k:
