@@ -196,3 +196,40 @@ def test_directory_without_runs_is_one_line_error(tmp_path):
         write_report(root)
     with pytest.raises(InputError, match="not a study directory"):
         write_report(tmp_path / "nowhere")
+
+
+def _drag_runs(offset: float, rng, packings: int = 6) -> pd.DataFrame:
+    rows = []
+    for engine, shift in (("reference", 0.0), ("yade", offset)):
+        for s in range(packings):
+            for p, mu in ((0.1, 0.40), (0.6, 0.36), (3.0, 0.42)):
+                rows.append({"engine": engine, "seed": s, "p_star": p,
+                             "mu": mu + shift + rng.normal(0, 0.02)})
+    return pd.DataFrame(rows)
+
+
+def test_the_whole_grid_mean_test_finds_an_offset_and_holds_its_level():
+    from granbench.study.mean_agreement import mean_grid_test
+
+    rng = np.random.default_rng(5)
+    g = mean_grid_test(_drag_runs(0.03, rng), ["p_star"], "mu", baseline="reference")
+    r = g.iloc[0]
+    assert r.engine == "yade" and r.offset_lo < 0.03 < r.offset_hi and r.f_p < 0.01
+    assert not r.agree and r.n_beds == 12 and r.robust_lo == r.robust_lo
+    # no offset: the F test rejects at about its level (200 studies: 10 expected)
+    rejected = sum(not mean_grid_test(_drag_runs(0.0, rng), ["p_star"], "mu").iloc[0].agree
+                   for _ in range(200))
+    assert 2 <= rejected <= 20
+
+
+def test_a_drag_comparison_carries_the_whole_grid_mean_test(tmp_path):
+    def drag(mu: float):
+        return lambda point, rng: {"mu": mu + rng.normal(0, 0.01), "outcome": "steady",
+                                   **point}
+    store = synthetic_study(tmp_path / "s", {"liggghts": drag(0.30), "reference": drag(0.30)},
+                            scene="drag", grid={"p_star": [0.1, 3.0]}, packings=6, seed=4)
+    c = compare_tables(store)
+    assert len(c.mean_test) == 1 and c.mean_test.iloc[0].baseline == "reference"
+    assert c.mean_test.iloc[0].offset_lo < 0 < c.mean_test.iloc[0].offset_hi
+    page = write_compare(tmp_path / "s", c).read_text()
+    assert "engine offset (OLS)" in page and (tmp_path / "s" / "compare" / "mean_test.csv").exists()

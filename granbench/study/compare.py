@@ -39,8 +39,9 @@ from scipy import stats
 from granbench import html_page
 from granbench.errors import InputError
 from granbench.scenes import registry
-from granbench.study import agreement, figures, power
+from granbench.study import agreement, figures, mean_agreement, power
 from granbench.study.analysis import wilson
+from granbench.study.mean_agreement import mean_sentence
 from granbench.study.spec import tilt_kind
 from granbench.study.store import Store
 
@@ -63,6 +64,7 @@ class Comparison:
     grid_test: pd.DataFrame = field(default_factory=pd.DataFrame)  # per engine vs baseline
     theta_pairs: pd.DataFrame = field(default_factory=pd.DataFrame)  # per engine pair
     outcomes: pd.DataFrame = field(default_factory=pd.DataFrame)  # decided/undecided/... counts
+    mean_test: pd.DataFrame = field(default_factory=pd.DataFrame)  # means: whole-grid offsets
 
 
 def fisher_exact(k1: int, n1: int, k2: int, n2: int) -> float:
@@ -219,6 +221,12 @@ def compare_tables(store: Store, kind: str | None = None, n_sim: int = 200) -> C
     tilts = store.table(tilt_kind(kind))
     grid, outcomes = grid_test(runs, tilts, n_sim) if value == "phi" else (pd.DataFrame(),
                                                                           pd.DataFrame())
+    mean_test = pd.DataFrame()
+    if value != "phi":
+        ok = runs[runs.status == "ok"]
+        if "outcome" in ok:
+            ok = ok[~ok.outcome.isin(NOT_DECIDED)]
+        mean_test = mean_agreement.mean_grid_test(ok, keys, value, baseline="reference")
     every = pd.concat([runs.assign(kind=kind), tilts.assign(kind=tilt_kind(kind))]
                       if len(tilts) else [runs.assign(kind=kind)], ignore_index=True)
     timing = []
@@ -238,7 +246,7 @@ def compare_tables(store: Store, kind: str | None = None, n_sim: int = 200) -> C
                 for e, g in every.groupby("engine")}
     return Comparison(kind, keys, value, points, pairs, agreement.theta_a_table(tilts),
                       pd.DataFrame(timing), versions, grid, agreement.theta_a_pairs(tilts),
-                      outcomes)
+                      outcomes, mean_test)
 
 
 def _table(df: pd.DataFrame) -> str:
@@ -271,6 +279,9 @@ def grid_sentence(g: pd.DataFrame) -> str:
 
 
 def _grid_html(c: Comparison) -> str:
+    if len(c.mean_test):
+        return (f"<h3>Whole-grid test</h3><p>{html.escape(mean_sentence(c.mean_test, c.value))}"
+                "</p>" + _table(c.mean_test))
     if not len(c.grid_test):
         return ""
     return (f"<h3>Whole-grid test</h3><p>{html.escape(grid_sentence(c.grid_test))}</p>"
@@ -286,8 +297,8 @@ def section(c: Comparison, png: Path) -> str:
     agree = int(c.agreement.agree.eq(True).sum()) if len(c.agreement) else 0
     engines = "; ".join(f"{html.escape(e)} {html.escape(v)}" for e, v in c.versions.items())
     rule = ("two-sided Fisher exact test on slid/ok counts, agree when p &ge; 0.05"
-            if c.value == "phi" else "agree when |difference| &le; 1.96 combined standard "
-            "errors (z test at 5 %)")
+            if c.value == "phi" else "Welch's t test on the two engines' runs, agree when "
+            "p &ge; 0.05")
     theta = _table(c.theta_a) if len(c.theta_a) else "<p>theta_a fixed by the study " \
         "file (no tilt runs)</p>"
     if len(c.theta_pairs):
@@ -306,15 +317,16 @@ testable comparisons agree.</p>
 
 def write_compare(root: Path, c: Comparison | None = None) -> Path:
     """root/compare/: index.html (self-contained), compare.png, points.csv, agreement.csv,
-    theta_a.csv, timing.csv; slider studies also grid_test.csv and outcomes.csv; with tilts of
-    several engines theta_a_pairs.csv. Returns the page's path."""
+    theta_a.csv, timing.csv; slider studies also grid_test.csv and outcomes.csv, the others
+    mean_test.csv; with tilts of several engines theta_a_pairs.csv. Returns the page's path."""
     root = Path(root)
     c = c or compare_tables(Store(root))
     out = root / "compare"
     out.mkdir(exist_ok=True)
     for name, df in (("points", c.points), ("agreement", c.agreement),
                      ("theta_a", c.theta_a), ("timing", c.timing), ("grid_test", c.grid_test),
-                     ("outcomes", c.outcomes), ("theta_a_pairs", c.theta_pairs)):
+                     ("outcomes", c.outcomes), ("theta_a_pairs", c.theta_pairs),
+                     ("mean_test", c.mean_test)):
         if len(df) or name in ("points", "agreement", "theta_a", "timing"):
             df.to_csv(out / f"{name}.csv", index=False)
     engines = ", ".join(c.versions)
