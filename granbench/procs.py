@@ -40,6 +40,7 @@ _LIVE: dict[int, subprocess.Popen] = {}  # process group id -> its leader
 _LIVE_LOCK = threading.Lock()
 _STOP = threading.Event()
 _HELD = threading.local()  # fds the engines started by this thread inherit (dir locks)
+_CPU = threading.local()  # CPU seconds of the engines this thread reaped
 
 try:
     _LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
@@ -114,18 +115,34 @@ def wait(proc: subprocess.Popen, timeout_s: float) -> tuple[int | None, bool]:
             pause = min(pause * 2, 0.02)
         if _STOP.is_set():  # it may have died of the stop's kill: not an outcome of the run
             raise Stopped()
-        return proc.wait(), False
+        end(proc)  # the group's other members killed, then the leader reaped
+        return proc.returncode, False
     finally:
         end(proc)
 
 
 def end(proc: subprocess.Popen) -> None:
-    """Kill the process group (children included, e.g. mpirun's ranks), reap, unregister."""
-    with contextlib.suppress(ProcessLookupError, PermissionError):
-        os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
+    """Kill the process group (children included, e.g. mpirun's ranks), reap, unregister.
+    The leader is reaped after the kill (until then its pid, the group id, cannot be reused),
+    with its resource usage: the CPU time it and the children it waited for used is added to
+    this thread's `cpu_seconds`. A second call does nothing."""
+    if proc.returncode is None:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        try:
+            _pid, status, usage = os.wait4(proc.pid, 0)
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            _CPU.seconds = cpu_seconds() + usage.ru_utime + usage.ru_stime
+        except ChildProcessError:  # reaped elsewhere: no usage to count
+            proc.wait()
     with _LIVE_LOCK:
         _LIVE.pop(proc.pid, None)
+
+
+def cpu_seconds() -> float:
+    """CPU seconds (user + system) of the engine processes this thread has reaped: a run's
+    CPU time is the difference across it, whatever other threads run meanwhile."""
+    return float(getattr(_CPU, "seconds", 0.0))
 
 
 def live_pids() -> list[int]:

@@ -125,6 +125,8 @@ def test_resume_after_kill_and_lock(tmp_path):
     # nothing finished was lost or redone
     assert all((out / "records" / n).stat().st_mtime_ns == t for n, t in before.items())
     assert {r["nprocs"] for r in records if f"{r['id']}.json" not in before} == {2}
+    # each run carries its engine's CPU time (both MPI ranks: mpirun waits for them)
+    assert all(0 < r["cpu_s"] < 3 * r["wall_s"] for r in records)
     with h5py.File(out / "study.h5") as h5:
         assert len(h5["records"]) == 4 and len(h5["slider"]["status"]) == 4
     status = run_cli(["status", str(out)], tmp_path)

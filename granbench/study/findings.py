@@ -260,10 +260,19 @@ def cost(runs: pd.DataFrame, tilts: pd.DataFrame) -> dict[str, Any]:
     by = {str(k): float(v) / 3600 for k, v in ok.wall_s.groupby(outcome).sum().items()}
     tilt_h = float(tilts.wall_s.sum()) / 3600 if len(tilts) else 0.0
     failed_h = float(runs[runs.status != "ok"].wall_s.sum()) / 3600
-    return {"engine_hours": float(runs.wall_s.sum()) / 3600 + tilt_h, "tilt_hours": tilt_h,
-            "tilts": int(len(tilts)), "slider_runs": int(len(runs)),
-            "hours_by_outcome": by, "failed_hours": failed_h,
-            "median_run_s": float(runs.wall_s.median()) if len(runs) else math.nan}
+    out = {"engine_hours": float(runs.wall_s.sum()) / 3600 + tilt_h, "tilt_hours": tilt_h,
+           "tilts": int(len(tilts)), "slider_runs": int(len(runs)),
+           "hours_by_outcome": by, "failed_hours": failed_h,
+           "median_run_s": float(runs.wall_s.median()) if len(runs) else math.nan}
+    # the engines' own CPU time, where the records carry it (records from before it was
+    # measured do not): wall time overstates CPU when engines outnumber the cores
+    every = pd.concat([runs, tilts], ignore_index=True) if len(tilts) else runs
+    cpu = pd.to_numeric(every["cpu_s"], errors="coerce") if "cpu_s" in every else None
+    if cpu is not None and cpu.notna().any():
+        has = cpu.notna()
+        out.update(cpu_hours=float(cpu[has].sum()) / 3600, cpu_runs=int(has.sum()),
+                   cpu_runs_wall_hours=float(every.wall_s[has].sum()) / 3600)
+    return out
 
 
 def lines(f: dict[str, Any]) -> list[str]:
@@ -294,7 +303,10 @@ def _cost_line(k: dict[str, Any]) -> str:
     return (f"cost: {k['engine_hours']:.2f} engine-hours (one core per run): "
             f"{k['tilts']} tilts {k['tilt_hours']:.2f}; {k['slider_runs']} slider runs "
             f"(median {num(k['median_run_s'], '.0f')} s) by outcome: {where}"
-            + (f"; failed {k['failed_hours']:.2f}" if k["failed_hours"] else ""))
+            + (f"; failed {k['failed_hours']:.2f}" if k["failed_hours"] else "")
+            + (f"; CPU {k['cpu_hours']:.2f} h over the {k['cpu_runs']} runs that measured it "
+               f"(their wall time {num(k['cpu_runs_wall_hours'], '.2f')} h)"
+               if k.get("cpu_runs") else ""))
 
 
 def _lines(f: dict[str, Any]) -> list[str]:

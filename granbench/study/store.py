@@ -34,6 +34,7 @@ import fcntl
 import gzip
 import hashlib
 import json
+import math
 import os
 import threading
 import time
@@ -293,7 +294,8 @@ class Store:
                 continue
             rows.append({"id": r["id"], "status": r["status"], "engine": r["engine"],
                          "engine_version": r["engine_version"], "seed": r["params"]["seed"],
-                         "wall_s": r["wall_s"], **r.get("point", {}), **r.get("summary", {})})
+                         "wall_s": r["wall_s"], "cpu_s": r.get("cpu_s", math.nan),
+                         **r.get("point", {}), **r.get("summary", {})})
         return pd.DataFrame(rows)
 
     def write_h5(self) -> Path:

@@ -94,7 +94,7 @@ def run_task(task: Task, workroot: str, timeout_s: float, nprocs: int = 1
     caller stores it). The run directory is GRANBENCH_WORKDIR/<id> when that is set where the
     run executes, else workroot/<id> (the study directory's work/)."""
     engine = get_engine(task.engine)
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), procs.cpu_seconds()
     base = {"id": task.id, "kind": task.kind, "engine": engine.name, "point": task.point,
             "params": dataclasses.asdict(task.params), "host": socket.gethostname(),
             "nprocs": nprocs}
@@ -108,9 +108,12 @@ def run_task(task: Task, workroot: str, timeout_s: float, nprocs: int = 1
                          ) as rundir:
         try:
             r = run_scene(task.kind, engine, task.params, rundir, timeout_s, nprocs=nprocs)
+            # cpu_s: the engine processes' CPU (a poured bed counts in the run that poured
+            # it); wall_s is inflated when more engines than cores share the machine
             return {**base, "status": r.run.status.value, "message": r.run.message,
                     "engine_version": r.run.engine_version, "summary": r.summary,
-                    "log_tail": r.run.log_tail, "wall_s": time.perf_counter() - t0}
+                    "log_tail": r.run.log_tail, "wall_s": time.perf_counter() - t0,
+                    "cpu_s": procs.cpu_seconds() - cpu0}
         except GranbenchError as exc:  # e.g. a grid point the engine refuses: a failed run
             return {**base, "status": "deck_error", "message": str(exc),
                     "engine_version": "", "summary": {}, "log_tail": "",
