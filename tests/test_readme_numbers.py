@@ -69,13 +69,21 @@ def _drag() -> list[str]:
 
 
 def _speed(rows: list[dict]) -> list[str]:
-    verdicts = {r["verdict"] for r in rows}
-    word = "inconclusive" if verdicts == {"inconclusive"} else "|".join(sorted(verdicts))
     ranges = "95 % paired intervals " + ", ".join(f"[{r['lo']:.2g}, {r['hi']:.2g}]" for r in rows)
-    return [", ".join(f"{r['difference']:+.3f} at {'P* ' if i == 0 else ''}{r['p_star']:g}"
-                      for i, r in enumerate(rows[:-1]))
-            + f" and {rows[-1]['difference']:+.3f} at {rows[-1]['p_star']:g}",
-            f"({ranges})", f"all three are {word}" if len(rows) == 3 else f"are {word}"]
+    out = [", ".join(f"{r['difference']:+.3f} at {'P* ' if i == 0 else ''}{r['p_star']:g}"
+                     for i, r in enumerate(rows[:-1]))
+           + f" and {rows[-1]['difference']:+.3f} at {rows[-1]['p_star']:g}", f"({ranges})"]
+    within = [r for r in rows if r["verdict"] == "within"]
+    other = [r for r in rows if r["verdict"] == "inconclusive"]
+    assert len(within) + len(other) == len(rows)  # a "moved" verdict needs new words
+    if within:
+        out.append(" and ".join(f"P* {r['p_star']:g}" for r in within) + " is within it (90 % "
+                   + "; ".join(f"[{r['lo90']:.2g}, {r['hi90']:.2g}]" for r in within))
+    if other:
+        out.append(" and ".join(f"{r['p_star']:g}" for r in other) + " are inconclusive "
+                   "(about " + " and ".join(f"{r['pairs_needed']}" for r in other)
+                   + " packings would settle them)")
+    return out
 
 
 def _fig3a() -> list[str]:
