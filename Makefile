@@ -79,7 +79,7 @@ drag-engines-report:
 	$(PYTHON) -m granbench compare data/drag-engines
 	mkdir -p docs/drag-engines
 	cp data/drag-engines/compare/points.csv data/drag-engines/compare/agreement.csv \
-	  docs/drag-engines/
+	  data/drag-engines/compare/mean_test.csv docs/drag-engines/
 
 drag-report:
 	$(PYTHON) -m granbench report data/drag

@@ -107,3 +107,18 @@ def test_exports_carry_the_quantity_the_outcome_and_the_layers(tmp_path):
     table = pd.read_csv(tmp_path / "point-load.csv")
     layers = table[table.kind == "point-tilt"]
     assert len(layers) == 20 and layers.theta_a_deg.between(15, 30).all()
+
+
+def test_committed_engine_comparison_rebuilds_its_tables():
+    """`make drag-engines-report`: the per-point means and the whole-grid offsets recomputed
+    from data/drag-engines equal docs/drag-engines/."""
+    from granbench.study.compare import compare_tables
+
+    c = compare_tables(Store(ROOT / "data" / "drag-engines"))
+    docs = ROOT / "docs" / "drag-engines"
+    for table, csv in ((c.points, "points.csv"), (c.mean_test, "mean_test.csv")):
+        committed = pd.read_csv(docs / csv)
+        pd.testing.assert_frame_equal(table.reset_index(drop=True).drop(columns="agree"),
+                                      committed.drop(columns="agree")[
+                                          [k for k in table.columns if k != "agree"]],
+                                      check_dtype=False)

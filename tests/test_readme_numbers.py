@@ -56,6 +56,16 @@ def _sinkage() -> list[str]:
     return [f"10x stiffer grains keep {heavy['ratio']:.2f} of it"]
 
 
+def _drag_engines() -> list[str]:
+    m = pd.read_csv(ROOT / "docs/drag-engines/mean_test.csv").set_index("engine")
+    out = [f"(F test p {m.f_p.iloc[0]:.2g})"]
+    for e in ("yade", "liggghts"):
+        r = m.loc[e]
+        out.append(f"{e.upper() if e == 'yade' else 'LIGGGHTS'} {r.offset:+.3f} "
+                   f"[{r.offset_lo:.3f}, {r.offset_hi:.3f}]")
+    return out
+
+
 def _drag() -> list[str]:
     f = _json("docs/drag/findings.json")
     m, e, t, c = f["minimum"], f["ends"], f["track"], f["counts"]
@@ -177,10 +187,10 @@ def _slurm() -> list[str]:
             f"{m['down_s']:.1f} s"]
 
 
-@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _fig3a, _sinkage,
-                                    _point_load, _faults, _engines, _slurm],
-                         ids=["calibration", "sampling", "drag", "paper-fig3a", "sinkage",
-                              "point-load", "faults", "engines", "slurm"])
+@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _drag_engines, _fig3a,
+                                    _sinkage, _point_load, _faults, _engines, _slurm],
+                         ids=["calibration", "sampling", "drag", "drag-engines", "paper-fig3a",
+                              "sinkage", "point-load", "faults", "engines", "slurm"])
 def test_the_readme_quotes_the_results_files(source):
     missing = [s for s in source() if " ".join(s.split()) not in README]
     assert not missing, f"README.md does not quote (stale?): {missing}"
