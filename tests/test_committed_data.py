@@ -15,7 +15,7 @@ from granbench.study.mobile_line import from_studies
 from granbench.study.store import Store
 
 ROOT = Path(__file__).resolve().parent.parent
-STUDIES = ["paper-fig3a", "fig3a-travel", "sinkage-stiffness"]
+STUDIES = ["paper-fig3a", "fig3a-travel", "fig3a-long", "sinkage-stiffness"]
 WITH_DRAG = {"paper-fig3a", "fig3a-long"}  # `make fig3a-report` etc.: findings --drag data/drag
 
 

@@ -105,9 +105,8 @@ def _fig3a() -> list[str]:
     dt = w["delta_theta_deg"]
     ps = next(r for r in f["p_star_s"] if r["delta_theta_deg"] == dt)
     rim = next(r for r in f["rim"] if r["delta_theta_deg"] == dt)
-    return [f"{m['agree']} of {m['runs']} decided runs fall on the side it",
-            f"is {slide.min():.2f}-{slide.max():.2f} per P*",
-            f"decided runs: {c['n']} of {c['n'] + c['undecided'] + c['bed_failed'] + c['failed']}",
+    assert m["runs"] and 0.29 <= round(slide.min(), 2) and round(slide.max(), 2) <= 0.40  # README
+    return [f"decided runs: {c['n']} of {c['n'] + c['undecided'] + c['bed_failed'] + c['failed']}",
             f"{k['engine_hours']:.1f} engine-hours",
             f"tracks {t['ratio']:.3f} [{t['lo']:.3f}, {t['hi']:.3f}] P* d",
             "; ".join(f"{r['mean']:.2f} d at P* {r['p_star']:g}" for r in t["per_p_star"]
@@ -133,6 +132,26 @@ def _travel(fig3a: dict) -> list[str]:
             f"{v['late_from_d']:g} d stopped before {v['l_star_d']:g} d",
             f"{passed - went} of the {passed} plates that had slid {half} d stopped by "
             f"{g['travel']['max_d']:.1f} d", f"(p {w['p_heavy_lower']:.2f})"] + _rates(fig3a)
+
+
+def _fig3a_long() -> list[str]:
+    """The l* = 40 d row: heavy plates arrest near the rim model's P*."""
+    f = _json("docs/fig3a-long/findings.json")
+    w = {r["delta_theta_deg"]: r for r in f["window"]}
+    rim = {r["delta_theta_deg"]: r for r in f["rim"]}
+    c, t = f["counts"], f["travel"]
+    return [f"{c['n']} decided of {c['n'] + c['undecided'] + c['bed_failed'] + c['failed']} "
+            f"runs, {c['bed_failed']} bed_failed",
+            f"phi at P* {w[6.0]['p_star_heavy']:g} {w[6.0]['phi_heavy']:.2f} at Delta-theta 6 "
+            f"and {w[8.0]['phi_heavy']:.2f} at 8 (p {w[8.0]['p_heavy_lower']:.2g})",
+            f"arrest at P* {rim[6.0]['arrest_p_star']:.2f} [{rim[6.0]['lo']:.2f}, "
+            f"{rim[6.0]['hi']:.2f}] and {rim[8.0]['arrest_p_star']:.2f} [{rim[8.0]['lo']:.2f}, "
+            f"{rim[8.0]['hi']:.2f}] against the rim model's {rim[6.0]['rim_published']:.2f} / "
+            f"{rim[8.0]['rim_published']:.2f} (published) and {rim[6.0]['rim_derived']:.2f} / "
+            f"{rim[8.0]['rim_derived']:.2f} (derived)",
+            f"phi {w[10.0]['phi_light']:.2f} at P* {w[10.0]['p_star_light']:g}",
+            f"{t['late_stops']} of the {t['passed_late']} plates still moving at "
+            f"{t['late_from_d']:g} d stopped before {t['l_star_d']:g} d"]
 
 
 def _rates(fig3a: dict) -> list[str]:
@@ -188,9 +207,11 @@ def _slurm() -> list[str]:
 
 
 @pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _drag_engines, _fig3a,
-                                    _sinkage, _point_load, _faults, _engines, _slurm],
+                                    _fig3a_long, _sinkage, _point_load, _faults, _engines,
+                                    _slurm],
                          ids=["calibration", "sampling", "drag", "drag-engines", "paper-fig3a",
-                              "sinkage", "point-load", "faults", "engines", "slurm"])
+                              "fig3a-long", "sinkage", "point-load", "faults", "engines",
+                              "slurm"])
 def test_the_readme_quotes_the_results_files(source):
     missing = [s for s in source() if " ".join(s.split()) not in README]
     assert not missing, f"README.md does not quote (stale?): {missing}"

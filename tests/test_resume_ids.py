@@ -23,7 +23,7 @@ from granbench.study.tasks import point_task, scene_tasks, theta_of, tilt_task
 ROOT = Path(__file__).resolve().parent.parent
 COMPLETE = ["drag", "drag-slow", "drag-engines", "fig3a-travel", "sinkage-stiffness"]
 PARTIAL = ["point-load", "slider-friction"]
-ADAPTIVE = ["paper-fig3a"]
+ADAPTIVE = ["paper-fig3a", "fig3a-long"]
 
 
 def _load(name: str):
