@@ -45,7 +45,7 @@ delta_theta_deg = [3.0]
 p_star = [0.2, 5.0]
 """
 # what may differ between two runs of the same record: timing (also in the log) and the host
-VOLATILE = {"wall_s", "host", "log_tail"}
+VOLATILE = {"wall_s", "cpu_s", "host", "log_tail"}
 
 
 def _env(**extra: str) -> dict[str, str]:

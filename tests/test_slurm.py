@@ -20,7 +20,7 @@ from granbench.study.store import Store
 
 ROOT = Path(__file__).resolve().parents[1]
 
-VOLATILE = {"wall_s", "host", "log_tail"}  # timing (also in the log) and the host
+VOLATILE = {"wall_s", "cpu_s", "host", "log_tail"}  # timing (also in the log) and the host
 
 
 @pytest.fixture(scope="module")
