@@ -20,6 +20,7 @@ may be; it measures the design on a surface of the real one's shape and bed fail
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass
@@ -27,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import stats
 
 from granbench.bench.sampling import ESTIMATORS, estimates
 from granbench.study import sampling
@@ -49,15 +50,6 @@ class Row:
         return float(np.interp(x, self.x, self.phi)), float(np.interp(x, self.x, self.bed))
 
 
-def unimodal(phi: np.ndarray, n: np.ndarray) -> np.ndarray:
-    """Weighted isotonic fit rising up to the largest estimate and falling after it."""
-    ties = np.flatnonzero(phi == phi.max())
-    j = int(ties[len(ties) // 2])
-    left = optimize.isotonic_regression(phi[:j + 1], weights=n[:j + 1], increasing=True).x
-    right = optimize.isotonic_regression(phi[j:], weights=n[j:], increasing=False).x
-    return np.concatenate([left[:-1], [max(left[-1], right[0])], right[1:]])
-
-
 def tallies_of(records: list[dict[str, Any]], kind: str = "slider"
                ) -> dict[tuple[float, float], sampling.Tally]:
     out: dict[tuple[float, float], sampling.Tally] = {}
@@ -66,12 +58,7 @@ def tallies_of(records: list[dict[str, Any]], kind: str = "slider"
             continue
         p = r["point"]
         t = out.setdefault((float(p[DT_KEY]), float(p[P_KEY])), sampling.Tally())
-        outcome = (r.get("summary") or {}).get("outcome") if r.get("status") == "ok" else None
-        t.runs += 1
-        if outcome in ("slid", "stopped"):
-            t.n += 1
-            t.k += outcome == "slid"
-        t.bed += outcome == "bed_failed"
+        t.add((r.get("summary") or {}).get("outcome") if r.get("status") == "ok" else None)
     return out
 
 
@@ -86,7 +73,7 @@ def truth_rows(tallies: dict[tuple[float, float], sampling.Tally]) -> dict[float
         good = n > 0
         phi = np.zeros_like(x)
         if good.any():  # points with no decided run take the fit interpolated from the others
-            phi = np.interp(x, x[good], unimodal(k[good] / n[good], n[good]))
+            phi = np.interp(x, x[good], sampling.unimodal_fit(k[good] / n[good], n[good]))
         rows[dt] = Row(x, phi, bed)
     return rows
 
@@ -118,11 +105,10 @@ class RealWorld:
 
 
 def design_of(study: dict[str, Any]) -> sampling.Design:
+    """The Design that study.json's `sampling` table records (its keys are Design's fields)."""
     s = study["sampling"]
-    return sampling.Design(tuple(s["levels"]), float(s["confidence"]), int(s["first_repeats"]),
-                           int(s["max_repeats"]), int(s["max_runs"]), bool(s["refine"]),
-                           s["step"], float(s["resolution"]), int(s["bracket_repeats"]),
-                           float(s["edge_resolution"]), int(s["bed_fail_runs"]))
+    return sampling.Design(**{f.name: tuple(s[f.name]) if f.name == "levels" else s[f.name]
+                              for f in dataclasses.fields(sampling.Design)})
 
 
 def full_grid(world: RealWorld, grid: list[dict[str, float]], repeats: int
@@ -131,11 +117,7 @@ def full_grid(world: RealWorld, grid: list[dict[str, float]], repeats: int
     for p in grid:
         key, t = sampling.key_of(p), sampling.Tally()
         for s in range(repeats):
-            o = world.outcome(key, s)
-            t.runs += 1
-            t.n += o in ("slid", "stopped")
-            t.k += o == "slid"
-            t.bed += o == "bed_failed"
+            t.add(world.outcome(key, s))
         out[key] = t
     return out
 

@@ -144,17 +144,17 @@ def grid_test(runs: pd.DataFrame, tilts: pd.DataFrame | None = None, n_sim: int 
     return out, counts
 
 
+def _decided(ok: pd.DataFrame) -> pd.DataFrame:
+    """The ok runs that decided something: a run that did not (a drag with no steady state,
+    a layer that failed before loading) may still carry a number, never to be averaged."""
+    return ok[~ok.outcome.isin(NOT_DECIDED)] if "outcome" in ok else ok
+
+
 def _means(runs: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame:
     rows = []
     for point, g in runs.groupby(keys + ["engine"], sort=True):
-        ok = g[g.status == "ok"]
-        # a run that decided nothing (a drag with no steady state, a layer that failed
-        # before loading) may still carry a number: it is counted apart, never averaged
-        if "outcome" in ok:
-            undecided = ok.outcome.isin(NOT_DECIDED)
-            n_undecided, ok = int(undecided.sum()), ok[~undecided]
-        else:
-            n_undecided = 0
+        ok = _decided(g[g.status == "ok"])
+        n_undecided = int((g.status == "ok").sum()) - len(ok)
         v = pd.to_numeric(ok.get(value, pd.Series(dtype=float)), errors="coerce")
         v = v[v.abs() < math.inf]
         mean = v.mean()
@@ -223,10 +223,8 @@ def compare_tables(store: Store, kind: str | None = None, n_sim: int = 200) -> C
                                                                           pd.DataFrame())
     mean_test = pd.DataFrame()
     if value != "phi":
-        ok = runs[runs.status == "ok"]
-        if "outcome" in ok:
-            ok = ok[~ok.outcome.isin(NOT_DECIDED)]
-        mean_test = mean_agreement.mean_grid_test(ok, keys, value, baseline="reference")
+        mean_test = mean_agreement.mean_grid_test(_decided(runs[runs.status == "ok"]), keys,
+                                                  value, baseline="reference")
     every = pd.concat([runs.assign(kind=kind), tilts.assign(kind=tilt_kind(kind))]
                       if len(tilts) else [runs.assign(kind=kind)], ignore_index=True)
     timing = []

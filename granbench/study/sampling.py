@@ -74,6 +74,14 @@ class Tally:
     def phi(self) -> float:
         return self.k / self.n if self.n else math.nan
 
+    def add(self, outcome: str | None) -> None:
+        """Count one settled run of this outcome (None: a run that gave none, e.g. failed)."""
+        self.runs += 1
+        if outcome in DECIDED:
+            self.n += 1
+            self.k += outcome == "slid"
+        self.bed += outcome == "bed_failed"
+
 
 @dataclass
 class Plan:
@@ -340,12 +348,7 @@ def replay(design: Design, grid: list[dict[str, Any]], outcome: OutcomeFn) -> Pl
             return Plan(r, tasks, todo, used + len(tasks) - len(todo), tallies,
                         refined=refined)
         for (p, _seed), o in results:
-            t = tallies[p]
-            t.runs += 1
-            if o in DECIDED:
-                t.n += 1
-                t.k += o == "slid"
-            t.bed += o == "bed_failed"
+            tallies[p].add(o)
         used += len(tasks)
         tasks, added, reason = next_round(design, points, tallies, used, gap, len(grid))
         if not tasks:
@@ -389,10 +392,14 @@ def monotone_crossings(xs: list[float], ks: list[int], ns: list[int], level: flo
     x, n, k = x[good], n[good], k[good]
     if not len(x):
         return math.nan, math.nan
-    phi = k / n
+    return crossings(list(x), list(unimodal_fit(k / n, n)), level)
+
+
+def unimodal_fit(phi: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """phi (ordered in x) fitted rising up to its largest estimate (the middle one of ties)
+    and falling after it, each side by isotonic regression weighted by the packings n."""
     ties = np.flatnonzero(phi == phi.max())
     j = int(ties[len(ties) // 2])
     left = optimize.isotonic_regression(phi[:j + 1], weights=n[:j + 1], increasing=True).x
     right = optimize.isotonic_regression(phi[j:], weights=n[j:], increasing=False).x
-    fit = np.concatenate([left[:-1], [max(left[-1], right[0])], right[1:]])
-    return crossings(list(x), list(fit), level)
+    return np.concatenate([left[:-1], [max(left[-1], right[0])], right[1:]])
