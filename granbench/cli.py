@@ -299,6 +299,8 @@ def _adaptive_plan(study) -> str:
                if d.bracket_repeats else "")
             + (f", then more next to fitted crossings wider than +- {d.edge_resolution:g} "
                "decades" if d.edge_resolution else "")
+            + (f", the ends and top of a row until the window test reaches p "
+               f"{d.window_alpha:g}" if d.window_alpha else "")
             + (f", a point closed as bed_fails from {d.bed_fail_runs} runs mostly bed_failed"
                if d.bed_fail_runs else "")
             + f"; budget {d.max_runs} runs{per} (full grid: {n * study.repeats}){tilt}"

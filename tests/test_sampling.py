@@ -107,8 +107,9 @@ def test_budget_is_never_exceeded_and_most_uncertain_points_go_first():
     assert plan.reason == "budget" and plan.runs == 14
 
 
-@pytest.mark.parametrize("rules", [{}, RULES, {**RULES, "edge_resolution": 0.05}],
-                         ids=["plain", "rules", "edge"])
+@pytest.mark.parametrize("rules", [{}, RULES, {**RULES, "edge_resolution": 0.05},
+                                   {**RULES, "window_alpha": 0.05}],
+                         ids=["plain", "rules", "edge", "window"])
 def test_replay_is_the_same_whatever_is_known_of_the_current_round(rules):
     """Part of a round recorded (a kill) changes nothing of what is run next."""
     design = sampling.Design((0.4,), 0.9, 3, 12, 10 ** 6, True, **rules)
@@ -370,6 +371,9 @@ def test_too_small_budget_and_bad_keys_are_refused(tmp_path, capsys):
          "got 0.7"),
         (("refine = true", "refine = true\nresolution = true"),
          "s.toml: study.resolution: expected a half-width"),
+        (("refine = true", "refine = true\nwindow_alpha = 0.7"),
+         "s.toml: study.window_alpha: expected a one-sided p of the window test in (0, 0.5), "
+         "got 0.7"),
         (("refine = true", "refine = true\nbracket_repeats = 9"),
          "s.toml: study.bracket_repeats: expected an integer in [0, 8] (at most "
          "study.repeats), got 9"),
@@ -519,3 +523,33 @@ def test_edge_resolution_feeds_the_points_beside_wide_fitted_crossings_only():
         assert b.finished and b.runs >= a.runs + len(tasks)
         assert sampling.wide_edges(list(b.tallies), b.tallies, edge) == []
     assert fed > 0  # the rule did something on these surfaces
+
+
+def test_window_alpha_feeds_a_rows_ends_and_top_until_the_window_test_is_decided():
+    """0 of 4 at either end against 3 of 4 at the top is p = 0.07: both ends are decided
+    against the level, so without the rule nothing more is run; with it the ends and the top
+    get packings until the one-sided test reaches alpha. Where the ends' phi is near the
+    top's, more packings could not show a window, and the rule spends none."""
+    from granbench.study.window import row_test
+
+    grid = [{"p_star": p} for p in (0.1, 0.5, 3.0)]
+    window = sequence(lambda p, s: p == 0.5 and s % 4 != 0)
+    plain = sampling.Design((0.4,), 0.8, 4, 16)
+    aimed = sampling.Design((0.4,), 0.8, 4, 16, window_alpha=0.05)
+
+    def runs(plan):
+        return [t.runs for t in plan.tallies.values()]
+
+    assert runs(sampling.replay(plain, grid, window)) == [4, 4, 4]
+    plan = sampling.replay(aimed, grid, window)
+    assert plan.finished and runs(plan) == [8, 8, 8]
+    ts = list(plan.tallies.values())
+    top, light, heavy = row_test([t.k for t in ts], [t.n for t in ts])
+    assert top == 1 and light < 0.05 and heavy < 0.05
+    # a flat row (every point slides in 3 of 4 packings or 2 of 4): nothing to show
+    flat = sequence(lambda p, s: s % 4 != 0 if p == 0.5 else s % 2 == 0)
+    assert runs(sampling.replay(aimed, grid, flat)) == runs(sampling.replay(plain, grid, flat))
+    # a window whose top is an end (phi falls from the lightest P*): only the heavy end
+    falling = sequence(lambda p, s: p == 0.1 and s % 4 != 0)
+    got = runs(sampling.replay(aimed, grid, falling))
+    assert got[0] == 8 and got[1] == 4 and got[2] == 8

@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from granbench.study import rim
 from granbench.study.analysis import (
@@ -38,6 +37,7 @@ from granbench.study.analysis import (
 )
 from granbench.study.text import num
 from granbench.study.travel import phi_by_travel, stopping_rate, travel, travel_lines
+from granbench.study.window import ALPHA, row_test
 
 PAPER = {"p_star_s": 0.6, "track_ratio": 0.4, "track_bounds": (0.12, 1.7),
          "glued_friction": 0.40, "theta_a_deg": 29.0, "level": 0.4}
@@ -46,17 +46,15 @@ PAPER = {"p_star_s": 0.6, "track_ratio": 0.4, "track_bounds": (0.12, 1.7),
 def window(phi: pd.DataFrame) -> list[dict[str, Any]]:
     rows = []
     for dt, g in phi.dropna(subset=["phi"]).groupby("delta_theta_deg", sort=True):
-        g = g.sort_values("p_star")
-        top = g.loc[g.phi.idxmax()]
-        row: dict[str, Any] = {"delta_theta_deg": float(dt), "p_star_max": float(top.p_star),
-                               "phi_max": float(top.phi), "n_max": int(top.n)}
-        for side, r in (("light", g.iloc[0]), ("heavy", g.iloc[-1])):
-            table = [[int(r.slid), int(r.n - r.slid)], [int(top.slid), int(top.n - top.slid)]]
-            p = 1.0 if r.p_star == top.p_star else float(
-                stats.fisher_exact(table, alternative="less").pvalue)
+        g = g.sort_values("p_star").reset_index(drop=True)
+        top, *ps = row_test([int(k) for k in g.slid], [int(n) for n in g.n])
+        t = g.iloc[top]
+        row: dict[str, Any] = {"delta_theta_deg": float(dt), "p_star_max": float(t.p_star),
+                               "phi_max": float(t.phi), "n_max": int(t.n)}
+        for side, r, p in (("light", g.iloc[0], ps[0]), ("heavy", g.iloc[-1], ps[1])):
             row.update({f"p_star_{side}": float(r.p_star), f"phi_{side}": float(r.phi),
                         f"n_{side}": int(r.n), f"p_{side}_lower": p})
-        row["bounded"] = bool(row["p_light_lower"] < 0.05 and row["p_heavy_lower"] < 0.05)
+        row["bounded"] = bool(row["p_light_lower"] < ALPHA and row["p_heavy_lower"] < ALPHA)
         rows.append(row)
     return rows
 

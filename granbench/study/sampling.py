@@ -6,13 +6,18 @@ contains one of the iso-levels, up to `max_repeats` per point, and (with `refine
 packings to new P* points at the geometric mean of neighbours whose estimates lie on either
 side of a level. It stops when no point asks for more, or when `max_runs` is spent.
 
-Three opt-in rules (off by default, so existing studies replay unchanged): `step = "fewest"`
+Opt-in rules (off by default, so existing studies replay unchanged): `step = "fewest"`
 gives a point only the fewest packings that could decide it; `resolution` stops a point whose
 interval still contains a level once its half-width is that narrow, unless it has the largest
 estimate of its row (whether phi reaches the level there at all rests on that point);
 `bracket_repeats` gives both ends of a final bracket (neighbours on either side of a level
 that bisection no longer splits) at least that many packings, decided or not: the iso-line is
 interpolated between them, and a side read from 3 packings is often the wrong one.
+`window_alpha` serves the paper's first claim rather than the iso-line: a row's lightest and
+heaviest points and its largest estimate get packings while the one-sided test that an end
+lies below the top is not yet at that p but would be at the current estimates with
+`max_repeats` packings each (an end already at 0 of 4 is decided against the level, yet
+0 of 4 against 3 of 4 is only p = 0.07).
 
 Everything here is a pure function of the outcomes already known: `replay` rebuilds the
 rounds from the start each time, and a round's tasks depend only on the outcomes of the rounds
@@ -58,6 +63,8 @@ class Design:
     # fitted crossing whose interval is wider than +- this [decades of P*] (0: never)
     bed_fail_runs: int = 0  # a point with at least this many runs, most of them bed_failed
     # (Wilson lower bound of the fraction above 1/2), gets no more packings (0: never)
+    window_alpha: float = 0.0  # the ends of a row and its top get packings while the window
+    # test (window.row_test) is above this p and could still fall below it (0: never)
 
     def first_pass(self, n_points: int) -> int:
         return n_points * self.first_repeats
@@ -276,6 +283,28 @@ def wide_edges(points: list[PointKey], tallies: dict[PointKey, Tally], design: D
             if not (p in seen or seen.add(p))]
 
 
+def window_points(points: list[PointKey], tallies: dict[PointKey, Tally], design: Design
+                  ) -> set[PointKey]:
+    """The ends and tops of the rows whose window test could still be decided at
+    `window_alpha` (window.could_show), below their cap and not closed as bed_fails."""
+    from granbench.study.window import could_show
+
+    out: set[PointKey] = set()
+    for row in _rows(points).values():
+        have = [p for p in row if tallies[p].n]
+        if len(have) < 2:
+            continue
+        phis = [tallies[p].phi for p in have]
+        top = have[phis.index(max(phis))]
+        tt = tallies[top]
+        for end in {have[0], have[-1]} - {top}:
+            te = tallies[end]
+            if could_show(te.k, te.n, tt.k, tt.n, design.max_repeats, design.window_alpha):
+                out |= {q for q in (end, top) if tallies[q].runs < design.max_repeats
+                        and not bed_fails(tallies[q], design)}
+    return out
+
+
 def next_round(design: Design, points: list[PointKey], tallies: dict[PointKey, Tally],
                used: int, min_gap: float, n_grid: int | None = None
                ) -> tuple[list[Task], list[PointKey], str]:
@@ -288,15 +317,18 @@ def next_round(design: Design, points: list[PointKey], tallies: dict[PointKey, T
     dropped = superseded(points, tallies, design, n_grid) if design.refine else set()
     ends = final_ends(points, tallies, design, min_gap) if design.bracket_repeats else set()
     tops = row_tops(points, tallies) if design.resolution else set()
+    window = window_points(points, tallies, design) if design.window_alpha else set()
     for i, p in enumerate(points):
         t = tallies[p]
-        if t.n == 0 or p in dropped or bed_fails(t, design):
+        if t.n == 0 or (p in dropped and p not in window) or bed_fails(t, design):
             continue  # (no decided run after a pass: it will not learn)
         short = design.bracket_repeats - t.runs if p in ends else 0  # packings it lacks
+        if p in window:
+            short = max(short, min(design.first_repeats, design.max_repeats - t.runs))
         undecided = not decided(t, design)
         if not (undecided or short > 0):
             continue
-        if t.runs >= design.max_repeats or (undecided and p not in tops
+        if t.runs >= design.max_repeats or (undecided and p not in tops | window
                                             and resolved(t, design)):
             capped += 1
             continue

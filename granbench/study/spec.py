@@ -18,6 +18,7 @@
     # resolution = 0.2          #   an undecided point stops at this interval half-width
     # bracket_repeats = 5       #   packings at least of either end of a final bracket
     # edge_resolution = 0.05    #   then more next to fitted crossings wider than this
+    # window_alpha = 0.05       #   ends and top of a row until phi_end < phi_max is shown
     # bed_fail_runs = 3         # close a point whose runs are mostly bed_failed (grid too)
     [fixed]                     # scene parameters shared by every run
     length_d = 12.0
@@ -50,9 +51,10 @@ from granbench.study.sampling import Design
 
 STUDY_KEYS = {"name", "scene", "engine", "engines", "repeats", "theta_a", "out", "nprocs",
               "sampling", "levels", "confidence", "first_repeats", "max_runs", "refine",
-              "step", "resolution", "bracket_repeats", "edge_resolution", "bed_fail_runs"}
+              "step", "resolution", "bracket_repeats", "edge_resolution", "bed_fail_runs",
+              "window_alpha"}
 ADAPTIVE_KEYS = ("levels", "confidence", "first_repeats", "max_runs", "refine", "step",
-                 "resolution", "bracket_repeats", "edge_resolution")
+                 "resolution", "bracket_repeats", "edge_resolution", "window_alpha")
 SWEEPABLE_SCENES = registry.swept()
 
 
@@ -252,8 +254,9 @@ def _design(path: Path, head: dict[str, Any], scene: str, grid: dict[str, list[A
                    " (at most study.repeats)")
     edge = _optional(path, head, "edge_resolution", 1.0,
                      "a half-width of the fitted crossing's interval in decades of P*")
+    window = _optional(path, head, "window_alpha", 0.5, "a one-sided p of the window test")
     return Design(tuple(sorted(set(levels))), confidence, first, repeats, budget, refine,
-                  step, float(resolution), bracket, float(edge), bed)
+                  step, float(resolution), bracket, float(edge), bed, float(window))
 
 
 def _bed_fail_runs(path: Path, head: dict[str, Any], scene: str, repeats: int) -> int:
