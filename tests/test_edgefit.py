@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from granbench.bench import sampling as bs
-from granbench.study import edgefit, sampling
+from granbench.study import edgefit, isoline
 
 X = [math.log10(p) for p in bs.P_STAR]  # the paper's fig. 3(a) P* grid
 
@@ -30,7 +30,7 @@ def test_known_crossings_fall_in_their_intervals_at_about_the_nominal_rate():
         assert 0.02 <= fit.width_up <= 0.3 and 0.02 <= fit.width_down <= 0.3
         for dt, (rise, fall) in fit.crossings.items():
             truth = surface.crossings(dt, 0.4)
-            guess = sampling.monotone_crossings(*rows[dt], 0.4)
+            guess = isoline.monotone_crossings(*rows[dt], 0.4)
             for edge, true, other in zip((rise, fall), truth, guess, strict=True):
                 if math.isnan(true) or math.isnan(edge.x):
                     continue
@@ -53,7 +53,7 @@ def test_rows_without_a_crossing_give_none_like_the_interpolation():
     fit = edgefit.diagram_crossings(rows, 0.4)
     for r in rows:
         assert fit.crossings[r] == (edgefit.NONE, edgefit.NONE)
-        assert all(math.isnan(v) for v in sampling.monotone_crossings(*rows[r], 0.4))
+        assert all(math.isnan(v) for v in isoline.monotone_crossings(*rows[r], 0.4))
     assert math.isnan(fit.width_up) and math.isnan(fit.width_down)
 
 

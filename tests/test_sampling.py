@@ -16,7 +16,7 @@ from fake_runs import finish_despite_crashes, run_with
 
 from granbench.cli import main
 from granbench.errors import InputError
-from granbench.study import execute, sampling, spec, tasks
+from granbench.study import execute, isoline, sampling, spec, tasks
 from granbench.study.store import Store
 
 GRID = [{"delta_theta_deg": dt, "p_star": p} for dt in (2.0, 4.0, 6.0)
@@ -188,15 +188,15 @@ def test_bracket_repeats_go_to_both_ends_of_a_final_bracket_only():
 
 
 def test_crossings_use_every_point_with_its_own_packings():
-    up, down = sampling.crossings([0.0, 1.0, 2.0, 3.0], [0.0, 0.8, 0.8, 0.0], 0.4)
+    up, down = isoline.crossings([0.0, 1.0, 2.0, 3.0], [0.0, 0.8, 0.8, 0.0], 0.4)
     assert up == pytest.approx(0.5) and down == pytest.approx(2.5)
-    assert math.isnan(sampling.crossings([0, 1], [0.1, 0.2], 0.4)[0])
+    assert math.isnan(isoline.crossings([0, 1], [0.1, 0.2], 0.4)[0])
     # a point with 2 packings (1 slid) that contradicts its 16-packing neighbour (6 slid) is
     # pooled with it, weighted by packings: phi 7/18 on both, so the crossing moves past them
     xs, ks, ns = [0.0, 0.5, 0.6, 1.0], [0, 1, 6, 16], [16, 2, 16, 16]
-    assert sampling.crossings(xs, [k / n for k, n in zip(ks, ns, strict=True)], 0.4)[0] == \
+    assert isoline.crossings(xs, [k / n for k, n in zip(ks, ns, strict=True)], 0.4)[0] == \
         pytest.approx(0.4)
-    up, _ = sampling.monotone_crossings(xs, ks, ns, 0.4)
+    up, _ = isoline.monotone_crossings(xs, ks, ns, 0.4)
     assert up == pytest.approx(0.6 + (0.4 - 7 / 18) / (1 - 7 / 18) * 0.4)
 
 

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from scipy import optimize, stats
 
-from granbench.study import edgefit, sampling
+from granbench.study import edgefit, isoline, sampling
 
 # the paper's figure 3(a) grid: 7 x 8 points x 16 packings = 896 runs
 DT = (2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
@@ -130,7 +130,7 @@ def grid_points() -> list[dict[str, float]]:
 
 
 # the iso-line estimators compared, each applied to every design: "interp", the isotonic fit
-# of each side interpolated between neighbours (sampling.monotone_crossings, what the report's
+# of each side interpolated between neighbours (isoline.monotone_crossings, what the report's
 # iso.csv uses); "fit", the logistic edge fitted to every run (edgefit.edge_crossings)
 ESTIMATORS = ("interp", "fit")
 
@@ -150,7 +150,7 @@ def estimates(tallies: dict[sampling.PointKey, sampling.Tally], level: float
     out = {}
     for dt, (xs, ks, ns) in data.items():
         rise, fall = fit[dt]
-        out[dt] = {"interp": sampling.monotone_crossings(xs, ks, ns, level),
+        out[dt] = {"interp": isoline.monotone_crossings(xs, ks, ns, level),
                    "fit": (rise.x, fall.x),
                    "top": max(k / n for k, n in zip(ks, ns, strict=True))}
     return out

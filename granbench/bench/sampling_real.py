@@ -31,7 +31,7 @@ import numpy as np
 from scipy import stats
 
 from granbench.bench.sampling import ESTIMATORS, estimates
-from granbench.study import sampling
+from granbench.study import isoline, sampling
 from granbench.study.store import Store
 
 DT_KEY, P_KEY = "delta_theta_deg", "p_star"
@@ -73,13 +73,13 @@ def truth_rows(tallies: dict[tuple[float, float], sampling.Tally]) -> dict[float
         good = n > 0
         phi = np.zeros_like(x)
         if good.any():  # points with no decided run take the fit interpolated from the others
-            phi = np.interp(x, x[good], sampling.unimodal_fit(k[good] / n[good], n[good]))
+            phi = np.interp(x, x[good], isoline.unimodal_fit(k[good] / n[good], n[good]))
         rows[dt] = Row(x, phi, bed)
     return rows
 
 
 def true_crossings(row: Row, level: float) -> tuple[float, float]:
-    return sampling.crossings(list(row.x), list(row.phi), level)
+    return isoline.crossings(list(row.x), list(row.phi), level)
 
 
 class RealWorld:
@@ -105,10 +105,11 @@ class RealWorld:
 
 
 def design_of(study: dict[str, Any]) -> sampling.Design:
-    """The Design that study.json's `sampling` table records (its keys are Design's fields)."""
+    """The Design that study.json's `sampling` table records (its keys are Design's fields;
+    a field added since the study ran takes its default, which is the rule off)."""
     s = study["sampling"]
     return sampling.Design(**{f.name: tuple(s[f.name]) if f.name == "levels" else s[f.name]
-                              for f in dataclasses.fields(sampling.Design)})
+                              for f in dataclasses.fields(sampling.Design) if f.name in s})
 
 
 def full_grid(world: RealWorld, grid: list[dict[str, float]], repeats: int

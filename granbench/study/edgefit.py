@@ -3,7 +3,7 @@ fit of the edge to every run rather than interpolation between neighbouring poin
 
 A row's phi(x), x = log10 P*, is taken as rising up to its largest estimate and falling after
 it (the paper's window; an island has the same shape), split at that point as
-`sampling.monotone_crossings` splits it. Each side is a scaled logistic edge
+`isoline.monotone_crossings` splits it. Each side is a scaled logistic edge
 
     phi(x) = A * expit((x - x_c) / w + logit(level / A))      (rising; a falling side mirrored)
 

@@ -29,7 +29,8 @@ from granbench.study.analysis import (
     threshold_curve,
 )
 from granbench.study.edgefit import diagram_crossings
-from granbench.study.sampling import Design, Tally, bed_fails, monotone_crossings
+from granbench.study.isoline import monotone_crossings
+from granbench.study.sampling import Design, Tally, bed_fails
 from granbench.study.spec import tilt_kind
 from granbench.study.store import Store
 
@@ -147,7 +148,7 @@ def closed_points(phi: pd.DataFrame, sampling: dict[str, Any]) -> pd.DataFrame:
 
 def iso_lines(phi: pd.DataFrame, levels: list[float]) -> pd.DataFrame:
     """Per Delta-theta and level: the P* where phi rises through it and where it falls back,
-    from every point with its own packings: interpolated (sampling.monotone_crossings) and
+    from every point with its own packings: interpolated (isoline.monotone_crossings) and
     from the edge fit with its 95 % interval (edgefit.diagram_crossings, the whole engine's
     rows at once: they share the edge width)."""
     rows = []
