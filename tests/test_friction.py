@@ -159,6 +159,12 @@ def test_halving_the_speed_is_checked_against_the_interval(tmp_path):
     assert all(r["test"] == "paired" and r["pairs"] == 6 for r in moved)
     assert all(r["verdict"] == "moved" and not r["within"] for r in moved)
     assert all(r["lo"] < 0.05 < r["hi"] for r in moved)
+    # against mu's own 95 % interval: the same speed stays inside it, a change of 0.05 with
+    # little noise does not
+    assert all(r["mu_half"] > 0 for r in same + moved)
+    assert all(r["below_mu_half"] == (abs(r["difference"]) < r["mu_half"]) for r in same)
+    assert all(not r["below_mu_half"] and not r["shown_below_mu_half"] for r in moved
+               if r["mu_half"] < 0.04)
     # a slower study on other packings is compared unpaired (Welch)
     other = synthetic(tmp_path / "other", speed=0.05, shift=0.05, jitter=0.005).table("drag")
     welch = friction.speed_check(fast, other.assign(seed=other.seed + 100))

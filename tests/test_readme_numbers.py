@@ -93,6 +93,11 @@ def _speed(rows: list[dict]) -> list[str]:
         out.append(" and ".join(f"{r['p_star']:g}" for r in other) + " are inconclusive "
                    "(about " + " and ".join(f"{r['pairs_needed']}" for r in other)
                    + " packings would settle them)")
+    shown = [r for r in rows if r["shown_below_mu_half"]]
+    out.append("shown smaller than mu's own 95 % half-width ("
+               + " / ".join(f"{r['mu_half']:.2g}" for r in rows) + ") at "
+               + (" and ".join(f"P* {r['p_star']:g}" for r in shown) or "no P*")
+               + (" only" if 0 < len(shown) < len(rows) else ""))
     return out
 
 

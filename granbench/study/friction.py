@@ -219,7 +219,13 @@ def speed_check(fast: pd.DataFrame, slow: pd.DataFrame, margin: float = SPEED_MA
     `moved` when the 95 % interval excludes 0, `inconclusive` otherwise. `bound` is the
     largest change the 90 % interval leaves possible: the smallest margin the data could have
     shown. `pairs_needed` is how many packings in both would show `within` at this paired
-    spread and mean difference (None when no number would: |difference| >= margin)."""
+    spread and mean difference (None when no number would: |difference| >= margin).
+
+    Against mu's own interval, the criterion "halving the speed changes mu by less than its
+    interval": `mu_half` is the half-width of mu's 95 % interval at the study's speed,
+    `below_mu_half` whether |difference| is smaller, and `shown_below_mu_half` whether the
+    change's 90 % interval lies inside +- mu_half (the same equivalence test with that
+    margin: a point estimate below it from two noisy pairs shows nothing)."""
     a = mu_curve(fast)
     ga, gb = steady(fast), steady(slow)
     rows = []
@@ -246,7 +252,10 @@ def speed_check(fast: pd.DataFrame, slow: pd.DataFrame, margin: float = SPEED_MA
                 lo, hi, lo90, hi90 = (float(ci.low), float(ci.high), float(ci90.low),
                                       float(ci90.high))
         verdict = _verdict(lo, hi, lo90, hi90, margin)
-        rows.append({"p_star": float(p), "mu": float(ra.mu_mean), "n": int(len(x)),
+        half = float(ra.mu_hi - ra.mu_lo) / 2
+        rows.append({"mu_half": half, "below_mu_half": bool(abs(diff) < half),
+                     "shown_below_mu_half": _verdict(lo, hi, lo90, hi90, half) == "within",
+                     "p_star": float(p), "mu": float(ra.mu_mean), "n": int(len(x)),
                      "mu_slow": float(y.mean()), "n_slow": int(len(y)), "test": kind,
                      "pairs": len(both), "difference": diff, "lo": lo, "hi": hi,
                      "lo90": lo90, "hi90": hi90, "margin": margin,
@@ -379,5 +388,9 @@ def drag_lines(f: dict[str, Any]) -> list[str]:
                        + ("" if r["verdict"] == "within" else
                           f"; about {need} packings in both would show it if this spread "
                           "and difference held" if need else "; the difference itself is "
-                          "beyond the margin"))
+                          "beyond the margin")
+                       + f"; against mu's 95 % half-width {num(r['mu_half'])}: "
+                       + ("smaller, shown (90 % interval inside)" if r["shown_below_mu_half"]
+                          else "smaller, not shown (90 % interval wider)"
+                          if r["below_mu_half"] else "not smaller"))
     return out
