@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade lammps
 
-.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report fig3a-long-report sinkage-report drag-engines-report drag-report point-load-report compare clean
+.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report fig3a-long-report sinkage-report drag-engines-report drag-report point-load-report agreement-report compare clean
 
 setup: engines install
 
@@ -41,7 +41,14 @@ paper:
 
 # The committed studies' figures, tables and findings, rebuilt from data/ without an engine.
 paper-report: fig3a-report fig3a-travel-report fig3a-long-report drag-report point-load-report \
-  drag-engines-report sinkage-report
+  drag-engines-report sinkage-report agreement-report
+
+# the engines' agreement table from the comparison studies committed so far
+AGREEMENT_DIRS = $(dir $(wildcard data/compare/study.json data/point-load-engines/study.json \
+  data/drag-engines/study.json))
+agreement-report:
+	$(PYTHON) -m granbench agreement $(AGREEMENT_DIRS) --csv docs/agreement.csv \
+	  > docs/agreement.md
 
 fig3a-report:
 	$(PYTHON) -m granbench report data/paper-fig3a

@@ -97,6 +97,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "intervals, agreement flags, wall time (DIR/compare/index.html)")
     cp.add_argument("dir", type=Path)
 
+    ag = sub.add_parser("agreement", help="the engines' agreement in one table from "
+                        "comparison study directories (slider, point-load, drag)")
+    ag.add_argument("dirs", type=Path, nargs="+")
+    ag.add_argument("--csv", type=Path, help="also write the table as CSV")
+
     pc = sub.add_parser("plan-compare", help="packings a slider comparison needs to detect a "
                         "Delta-theta shift, simulated from a pilot study's outcomes")
     pc.add_argument("pilot", type=Path, help="a slider study directory (any engines)")
@@ -519,6 +524,18 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_agreement(args) -> int:
+    from granbench.study.agreement_table import agreement_table, markdown
+
+    for d in args.dirs:
+        _study_json(_study_dir(d))
+    table = agreement_table([_study_dir(d) for d in args.dirs])
+    if args.csv:
+        table.to_csv(args.csv, index=False)
+    print(markdown(table), end="")
+    return 0
+
+
 def _in_range(name: str, value: float, lo: float, hi: float) -> None:
     if not lo <= value <= hi:
         raise InputError(name, f"expected a number in [{lo:g}, {hi:g}], got {value:g}")
@@ -575,6 +592,7 @@ def cmd_bench(args) -> int:
 COMMANDS = {"doctor": cmd_doctor, "render": cmd_render, "params": cmd_params,
             "verify": cmd_verify, "run-scene": cmd_run_scene, "run": cmd_run,
             "status": cmd_status, "report": cmd_report, "compare": cmd_compare,
+            "agreement": cmd_agreement,
             "export": cmd_export, "bench": cmd_bench, "findings": cmd_findings,
             "pack": cmd_pack, "plan-compare": cmd_plan_compare}
 
