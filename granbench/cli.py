@@ -101,6 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     ss = sub.add_parser("status", help="done / failed / pending counts of a study directory")
     ss.add_argument("dir", type=Path)
+    ss.add_argument("--forecast", action="store_true", help="adaptive studies: how many "
+                    "more runs the design will take, replayed from the current estimates")
     rp = sub.add_parser("report", help="figures and an HTML page from a study directory")
     rp.add_argument("dir", type=Path)
 

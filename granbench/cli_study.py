@@ -4,6 +4,7 @@ compare, agreement, plan-compare (granbench.cli parses the arguments and handles
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -102,6 +103,33 @@ def _adaptive_status(root: Path, engines: list[str], entries: dict) -> tuple[int
     return left, lines
 
 
+def _forecast_lines(store, spec: dict, engines: list[str]) -> list[str]:
+    """Per engine: the runs the design will still take (granbench.study.forecast) and their
+    cost at the median CPU (else wall) seconds of the runs so far."""
+    from granbench.study import forecast
+    from granbench.study.spec import design_of_doc, grid_points
+
+    design, grid = design_of_doc(spec), grid_points(spec["grid"])
+    assert design is not None
+    records = store.records()
+    out = []
+    for e in engines:
+        known = forecast.known_outcomes(records, spec["scene"], e)
+        f = forecast.forecast(design, grid, known)
+        mine = [r for r in records if r.get("engine") == e and r.get("kind") == spec["scene"]]
+        cost = [r.get("cpu_s") or r.get("wall_s") for r in mine]
+        cost = [c for c in cost if c]
+        what = "CPU" if all(r.get("cpu_s") for r in mine) else "wall-time"
+        per = sorted(cost)[len(cost) // 2] if cost else math.nan
+        hours = f.more_median * per / 3600.0
+        out.append(f"  {e}: forecast ({f.replays} replays of the design, the runs not made "
+                   f"drawn from the current estimates): about {f.more_median:.0f} more runs "
+                   f"(10-90 %: {f.final_p10 - f.runs_now:.0f}-{f.final_p90 - f.runs_now:.0f}; "
+                   f"tilt runs not counted), {hours:.2g} {what} hours at the median "
+                   f"{per:.0f} s a run")
+    return out
+
+
 def _study_dir(path: Path) -> Path:
     if not (path / "study.json").exists():
         raise InputError("DIR", f"{str(path)!r} is not a study directory (no study.json)")
@@ -164,7 +192,12 @@ def cmd_status(args) -> int:
         left, lines = _adaptive_status(args.dir, engines, entries)
         print(f"done {total['ok']}  failed {total['failed']}  pending {left}")
         print("\n".join(lines))
+        if args.forecast:
+            print("\n".join(_forecast_lines(store, spec, engines)))
         return 0
+    if args.forecast:
+        raise InputError("--forecast", "only for an adaptive study (sampling = \"adaptive\"); "
+                         "a grid study's pending count is exact")
     closed_runs, notes = _closed_status(store, spec, engines)
     print(line(total, per_engine * len(engines) - closed_runs))
     if notes:

@@ -323,6 +323,10 @@ def test_status_dry_run_and_report_of_an_adaptive_study(tmp_path, monkeypatch, c
     assert pending > 0
     assert lines[1].startswith("  reference: adaptive, round 1: ")
     assert f"{n} of 100 budget runs done, {100 - n} left" in lines[1]
+    assert main(["status", str(out), "--forecast"]) == 0
+    more = capsys.readouterr().out.splitlines()[2]
+    assert more.startswith("  reference: forecast (40 replays")
+    assert int(more.split("about ")[1].split()[0]) >= pending  # the round's runs at least
     run, _ = fake_runner()
     run_with(monkeypatch, run, path, out, 1)
     assert main(["status", str(out)]) == 0
@@ -330,6 +334,8 @@ def test_status_dry_run_and_report_of_an_adaptive_study(tmp_path, monkeypatch, c
     total = len(Store(out).records())
     assert lines[0] == f"done {total}  failed 0  pending 0"
     assert lines[1].startswith("  reference: adaptive, finished after round ")
+    assert main(["status", str(out), "--forecast"]) == 0
+    assert "about 0 more runs (10-90 %: 0-0;" in capsys.readouterr().out
     assert f"{total} runs of a budget of 100" in lines[1]
     # phi.csv has each point's own packings, refined points included
     assert main(["report", str(out)]) == 0
@@ -553,3 +559,33 @@ def test_window_alpha_feeds_a_rows_ends_and_top_until_the_window_test_is_decided
     falling = sequence(lambda p, s: p == 0.1 and s % 4 != 0)
     got = runs(sampling.replay(aimed, grid, falling))
     assert got[0] == 8 and got[1] == 4 and got[2] == 8
+
+
+def test_the_forecast_brackets_where_the_design_ends():
+    """From the first pass alone, the replays' 10-90 % range of final runs holds the design's
+    true end on most synthetic windows (the draws use the first pass's estimates, not the
+    truth), and a finished design forecasts nothing more."""
+    from granbench.study import forecast
+
+    design = sampling.Design((0.4,), 0.8, 3, 16, 10 ** 6, True, **RULES)
+    keys = [sampling.key_of(p) for p in GRID]
+    inside = 0
+    for rep in range(8):
+        truth = sampling.replay(design, GRID, world(rep))
+        first = {(p, s): world(rep)(p, s) for p in keys for s in range(3)}
+        f = forecast.forecast(design, GRID, first, replays=20)
+        assert f.runs_now == 45 and f.final_p10 <= f.final_median <= f.final_p90
+        inside += f.final_p10 <= truth.runs <= f.final_p90
+        every = {(p, s): world(rep)(p, s) for p, t in truth.tallies.items()
+                 for s in range(t.runs)}
+        done = forecast.forecast(design, GRID, every, replays=3)
+        assert done.more_median == 0 and done.final_p90 == truth.runs
+    assert inside >= 5, inside
+
+
+def test_forecast_of_a_grid_study_is_refused(capsys):
+    root = Path(__file__).resolve().parents[1] / "data" / "drag"
+    assert main(["status", str(root), "--forecast"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("granbench: error: --forecast: only for an adaptive study")
+    assert err.count("\n") == 1

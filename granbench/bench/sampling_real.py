@@ -20,7 +20,6 @@ may be; it measures the design on a surface of the real one's shape and bed fail
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from dataclasses import dataclass
@@ -31,7 +30,7 @@ import numpy as np
 from scipy import stats
 
 from granbench.bench.sampling import ESTIMATORS, estimates
-from granbench.study import isoline, sampling
+from granbench.study import isoline, sampling, spec
 from granbench.study.store import Store
 
 DT_KEY, P_KEY = "delta_theta_deg", "p_star"
@@ -105,11 +104,10 @@ class RealWorld:
 
 
 def design_of(study: dict[str, Any]) -> sampling.Design:
-    """The Design that study.json's `sampling` table records (its keys are Design's fields;
-    a field added since the study ran takes its default, which is the rule off)."""
-    s = study["sampling"]
-    return sampling.Design(**{f.name: tuple(s[f.name]) if f.name == "levels" else s[f.name]
-                              for f in dataclasses.fields(sampling.Design) if f.name in s})
+    """The Design that study.json's `sampling` table records."""
+    design = spec.design_of_doc(study)
+    assert design is not None, "not an adaptive study"
+    return design
 
 
 def full_grid(world: RealWorld, grid: list[dict[str, float]], repeats: int

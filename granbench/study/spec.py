@@ -106,14 +106,29 @@ class Study:
         return doc
 
     def points(self) -> list[dict[str, Any]]:
-        keys = sorted(self.grid)
-        return [dict(zip(keys, values, strict=True))
-                for values in itertools.product(*(self.grid[k] for k in keys))]
+        return grid_points(self.grid)
+
+
+def grid_points(grid: dict[str, list[Any]]) -> list[dict[str, Any]]:
+    """Every point of a grid (keys sorted, the last varying fastest)."""
+    keys = sorted(grid)
+    return [dict(zip(keys, values, strict=True))
+            for values in itertools.product(*(grid[k] for k in keys))]
 
 
 def doc_design(design: Design | None) -> dict[str, Any]:
     return {} if design is None else {**dataclasses.asdict(design),
                                       "levels": list(design.levels)}
+
+
+def design_of_doc(doc: dict[str, Any]) -> Design | None:
+    """The Design a study.json records under `sampling` (None: a grid study); a field added
+    since the study ran takes its default, which is the rule off."""
+    s = doc.get("sampling")
+    if not s:
+        return None
+    return Design(**{f.name: tuple(s[f.name]) if f.name == "levels" else s[f.name]
+                     for f in dataclasses.fields(Design) if f.name in s})
 
 
 def default_engine() -> str:
