@@ -140,21 +140,30 @@ def _travel(fig3a: dict) -> list[str]:
 
 
 def _fig3a_long() -> list[str]:
-    """The l* = 40 d row: heavy plates arrest near the rim model's P*."""
+    """The l* = 40 d rows: the window at Delta-theta 10 and the heavy plates' arrest."""
     f = _json("docs/fig3a-long/findings.json")
     w = {r["delta_theta_deg"]: r for r in f["window"]}
     rim = {r["delta_theta_deg"]: r for r in f["rim"]}
+    ps = {r["delta_theta_deg"]: r for r in f["p_star_s"]}[10.0]
     c, t = f["counts"], f["travel"]
+    w10 = w[10.0]
+    assert w10["bounded"] and not w[6.0]["bounded"] and not w[8.0]["bounded"]  # the README
+    assert rim[6.0]["kind"] == "above_grid"  # "not reached by P* 3"
     return [f"{c['n']} decided of {c['n'] + c['undecided'] + c['bed_failed'] + c['failed']} "
-            f"runs, {c['bed_failed']} bed_failed",
+            "runs, the design finished",
+            f"{w10['phi_light']:.2f} at P* {w10['p_star_light']:g} (p {w10['p_light_lower']:.2g}), "
+            f"{w10['phi_max']:.2f} at P* {w10['p_star_max']:g}, {w10['phi_heavy']:.2f} at P* "
+            f"{w10['p_star_heavy']:g} (p {w10['p_heavy_lower']:.1g})",
+            f"at l* = 40 d {ps['p_star_s']:.2f} [{ps['lo']:.2f}, {ps['hi']:.2f}]",
+            f"P*_s {ps['p_star_s']:.2f} [{ps['lo']:.2f}, {ps['hi']:.2f}]: the paper's 0.6",
             f"phi at P* {w[6.0]['p_star_heavy']:g} {w[6.0]['phi_heavy']:.2f} at Delta-theta 6 "
             f"and {w[8.0]['phi_heavy']:.2f} at 8 (p {w[8.0]['p_heavy_lower']:.2g})",
-            f"arrest at P* {rim[6.0]['arrest_p_star']:.2f} [{rim[6.0]['lo']:.2f}, "
-            f"{rim[6.0]['hi']:.2f}] and {rim[8.0]['arrest_p_star']:.2f} [{rim[8.0]['lo']:.2f}, "
-            f"{rim[8.0]['hi']:.2f}] against the rim model's {rim[6.0]['rim_published']:.2f} / "
-            f"{rim[8.0]['rim_published']:.2f} (published) and {rim[6.0]['rim_derived']:.2f} / "
-            f"{rim[8.0]['rim_derived']:.2f} (derived)",
-            f"phi {w[10.0]['phi_light']:.2f} at P* {w[10.0]['p_star_light']:g}",
+            f"arrest at P* {rim[8.0]['arrest_p_star']:.2f} [{rim[8.0]['lo']:.2f}, "
+            f"{rim[8.0]['hi']:.2f}] and {rim[10.0]['arrest_p_star']:.2f} [{rim[10.0]['lo']:.2f}, "
+            f"{rim[10.0]['hi']:.2f}] at 8 and 10 against the rim model's "
+            f"{rim[8.0]['rim_published']:.2f} / {rim[10.0]['rim_published']:.2f} (published) and "
+            f"{rim[8.0]['rim_derived']:.2f} / {rim[10.0]['rim_derived']:.2f} (derived)",
+            f"(the model: {rim[6.0]['rim_published']:.2f} / {rim[6.0]['rim_derived']:.2f})",
             f"{t['late_stops']} of the {t['passed_late']} plates still moving at "
             f"{t['late_from_d']:g} d stopped before {t['l_star_d']:g} d"]
 
