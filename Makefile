@@ -47,7 +47,7 @@ paper-report: fig3a-report fig3a-travel-report fig3a-long-report drag-report poi
 AGREEMENT_DIRS = $(dir $(wildcard data/compare/study.json data/point-load-engines/study.json \
   data/drag-engines/study.json))
 agreement-report:
-	$(PYTHON) -m granbench agreement $(AGREEMENT_DIRS) --csv docs/agreement.csv \
+	$(PYTHON) -m granbench agreement $(AGREEMENT_DIRS) --wide --csv docs/agreement.csv \
 	  > docs/agreement.md
 
 fig3a-report:

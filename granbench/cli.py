@@ -114,6 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "comparison study directories (slider, point-load, drag)")
     ag.add_argument("dirs", type=Path, nargs="+")
     ag.add_argument("--csv", type=Path, help="also write the table as CSV")
+    ag.add_argument("--wide", action="store_true", help="one column per engine")
 
     pc = sub.add_parser("plan-compare", help="packings a slider comparison needs to detect a "
                         "Delta-theta shift, simulated from a pilot study's outcomes")

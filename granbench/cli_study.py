@@ -316,14 +316,14 @@ def cmd_compare(args) -> int:
 
 
 def cmd_agreement(args) -> int:
-    from granbench.study.agreement_table import agreement_table, markdown
+    from granbench.study.agreement_table import agreement_table, markdown, markdown_wide
 
     for d in args.dirs:
         _study_json(_study_dir(d))
     table = agreement_table([_study_dir(d) for d in args.dirs])
     if args.csv:
         table.to_csv(args.csv, index=False)
-    print(markdown(table), end="")
+    print((markdown_wide if args.wide else markdown)(table), end="")
     return 0
 
 

@@ -9,7 +9,7 @@ import pytest
 from test_compare import bell, synthetic_study
 
 from granbench.cli import main
-from granbench.study.agreement_table import agreement_table, markdown
+from granbench.study.agreement_table import agreement_table, markdown, markdown_wide
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -67,3 +67,16 @@ def test_point_load_rows_offset_against_the_reference(tmp_path):
     assert t.loc["reference", "value"] == pytest.approx(5.25, rel=0.1)
     assert t.loc["liggghts", "offset"] == pytest.approx(-1.75, rel=0.2)
     assert t.loc["liggghts", "offset_hi"] < 0 and t.loc["liggghts", "grid_p"] < 0.01
+
+
+def test_the_wide_table_has_a_column_per_engine_and_offsets_against_the_baseline(tmp_path):
+    synthetic_study(tmp_path / "s", {"liggghts": bell, "reference": bell}, packings=12)
+    t = agreement_table([tmp_path / "s"])
+    lines = markdown_wide(t).splitlines()
+    assert lines[0] == "| quantity (study) | liggghts | reference | whole-grid p |"
+    theta = next(x for x in lines if x.startswith("| theta_a (3D tilt) (s) |"))
+    lig, ref = theta.split(" | ")[1:3]
+    off = t[(t.quantity == "theta_a (3D tilt)") & (t.engine == "liggghts")].offset.iloc[0]
+    assert f"paired {off:+.3g} [" in lig and "paired" not in ref
+    shift = next(x for x in lines if x.startswith("| phi shift (s), offset from the baseline |"))
+    assert shift.split(" | ")[2] == "0 (baseline)"

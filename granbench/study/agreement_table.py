@@ -123,3 +123,42 @@ def markdown(df: pd.DataFrame) -> str:
         out.append(f"| {r.quantity} | {r.study} | {r.engine} | "
                    f"{_interval(r.value, r.lo, r.hi)}{unit} | {off} | {_num(r.grid_p, '.2g')} |")
     return "\n".join(out) + "\n"
+
+
+def markdown_wide(df: pd.DataFrame) -> str:
+    """One row per quantity and study, one column per engine: theta_a as its value with its
+    interval, the others as the offset from the baseline (whose cell says so); the whole-grid
+    p last."""
+    engines = sorted(df.engine.unique())
+    head = "| quantity (study) | " + " | ".join(engines) + " | whole-grid p |"
+    out = [head, "|---|" + "---|" * (len(engines) + 1)]
+    for (q, study), g in df.groupby(["quantity", "study"], sort=False):
+        g = g.set_index("engine")
+        theta = str(q).startswith("theta_a")
+        unit = f" {g.unit.iloc[0]}" if g.unit.iloc[0] else ""
+        cells = []
+        for e in engines:
+            if e not in g.index:
+                cells.append("-")
+                continue
+            r = g.loc[e]
+            value = _interval(r.value, r.lo, r.hi) + unit
+            if theta and e != r.baseline and r.offset == r.offset:
+                value += (f"; paired {_signed(r.offset, r.offset_lo, r.offset_hi)} (p "
+                          f"{_num(r.grid_p, '.2g')})")
+            elif not theta:
+                value = ("0 (baseline)" if e == r.baseline and str(q) == NAMES["phi"] else
+                         f"{_num(r.value)} (baseline)" if e == r.baseline else
+                         _signed(r.offset, r.offset_lo, r.offset_hi) + unit)
+            cells.append(value)
+        ps = g.grid_p.dropna() if not theta else g.grid_p.iloc[:0]
+        label = f"{q} ({study})" + ("" if theta else ", offset from the baseline")
+        p = _num(ps.iloc[0], ".2g") if len(ps) else "-"
+        out.append(f"| {label} | " + " | ".join(cells) + f" | {p} |")
+    return "\n".join(out) + "\n"
+
+
+def _signed(v: float, lo: float, hi: float) -> str:
+    if v != v:
+        return "-"
+    return f"{v:+.3g}" + ("" if lo != lo else f" [{_num(lo)}, {_num(hi)}]")
