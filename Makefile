@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade lammps
 
-.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report fig3a-long-report sinkage-report drag-engines-report drag-report point-load-report agreement-report compare clean
+.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report fig3a-long-report sinkage-report drag-engines-report drag-report point-load-report agreement-report compare-report compare clean
 
 setup: engines install
 
@@ -41,7 +41,7 @@ paper:
 
 # The committed studies' figures, tables and findings, rebuilt from data/ without an engine.
 paper-report: fig3a-report fig3a-travel-report fig3a-long-report drag-report point-load-report \
-  drag-engines-report sinkage-report agreement-report
+  drag-engines-report compare-report sinkage-report agreement-report
 
 # the engines' agreement table from the comparison studies committed so far
 AGREEMENT_DIRS = $(dir $(wildcard data/compare/study.json data/point-load-engines/study.json \
@@ -80,6 +80,14 @@ sinkage-report:
 	cp data/sinkage-stiffness/report/phi.csv docs/sinkage-stiffness/
 	$(PYTHON) -m granbench findings data/sinkage-stiffness \
 	  --json docs/sinkage-stiffness/findings.json > docs/sinkage-stiffness/findings.txt
+
+# the slider grid on the three engines
+compare-report:
+	$(PYTHON) -m granbench compare data/compare
+	mkdir -p docs/compare
+	cp data/compare/compare/points.csv data/compare/compare/grid_test.csv \
+	  data/compare/compare/theta_a.csv data/compare/compare/theta_a_pairs.csv \
+	  data/compare/compare/timing.csv data/compare/compare/compare.png docs/compare/
 
 # mu(P*) on the three engines
 drag-engines-report:

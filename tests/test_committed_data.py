@@ -122,3 +122,22 @@ def test_committed_engine_comparison_rebuilds_its_tables():
                                       committed.drop(columns="agree")[
                                           [k for k in table.columns if k != "agree"]],
                                       check_dtype=False)
+
+
+def test_committed_comparisons_rebuild_the_agreement_table():
+    """`make agreement-report` (and `compare-report`): the engines' agreement table recomputed
+    from data/compare and data/drag-engines equals docs/agreement.csv, and the slider grid's
+    per-point table equals docs/compare/points.csv."""
+    from granbench.study.agreement_table import agreement_table
+    from granbench.study.compare import compare_tables
+
+    roots = [ROOT / "data" / d for d in ("compare", "point-load-engines", "drag-engines")
+             if (ROOT / "data" / d / "study.json").exists()]
+    committed = pd.read_csv(ROOT / "docs" / "agreement.csv")
+    committed["unit"] = committed.unit.fillna("")  # an empty unit reads back as NaN
+    pd.testing.assert_frame_equal(agreement_table(roots).reset_index(drop=True),
+                                  committed, check_dtype=False)
+    c = compare_tables(Store(ROOT / "data" / "compare"), n_sim=20)
+    points = pd.read_csv(ROOT / "docs" / "compare" / "points.csv")
+    pd.testing.assert_frame_equal(c.points.drop(columns="agree").reset_index(drop=True),
+                                  points.drop(columns="agree"), check_dtype=False)

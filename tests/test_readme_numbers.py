@@ -56,14 +56,16 @@ def _sinkage() -> list[str]:
     return [f"10x stiffer grains keep {heavy['ratio']:.2f} of it"]
 
 
-def _drag_engines() -> list[str]:
-    m = pd.read_csv(ROOT / "docs/drag-engines/mean_test.csv").set_index("engine")
-    out = [f"(F test p {m.f_p.iloc[0]:.2g})"]
-    for e in ("yade", "liggghts"):
-        r = m.loc[e]
-        out.append(f"{e.upper() if e == 'yade' else 'LIGGGHTS'} {r.offset:+.3f} "
-                   f"[{r.offset_lo:.3f}, {r.offset_hi:.3f}]")
-    return out
+def _agreement() -> list[str]:
+    """The engines' agreement table verbatim (`make agreement-report`) and the slider grid's
+    whole-grid test."""
+    g = pd.read_csv(ROOT / "docs/compare/grid_test.csv")
+    t = pd.read_csv(ROOT / "docs/compare/timing.csv")
+    every = t[t.kind == "all"]
+    return ([line for line in (ROOT / "docs/agreement.md").read_text().splitlines()]
+            + [f"likelihood-ratio p {g.lr_p.iloc[0]:.2g}",
+               f"detects a {g.detectable_shift_deg.iloc[0]:.2f} deg shift at 80 %",
+               f"{every.runs.sum()} runs, {every.total_wall_s.sum() / 3600:.1f}"])
 
 
 def _drag() -> list[str]:
@@ -220,10 +222,10 @@ def _slurm() -> list[str]:
             f"{m['down_s']:.1f} s"]
 
 
-@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _drag_engines, _fig3a,
+@pytest.mark.parametrize("source", [_calibration, _sampling, _drag, _agreement, _fig3a,
                                     _fig3a_long, _sinkage, _point_load, _faults, _engines,
                                     _slurm],
-                         ids=["calibration", "sampling", "drag", "drag-engines", "paper-fig3a",
+                         ids=["calibration", "sampling", "drag", "agreement", "paper-fig3a",
                               "fig3a-long", "sinkage", "point-load", "faults", "engines",
                               "slurm"])
 def test_the_readme_quotes_the_results_files(source):

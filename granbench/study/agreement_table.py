@@ -103,7 +103,10 @@ def agreement_table(roots: list[Path]) -> pd.DataFrame:
 
 
 def _num(x: float, fmt: str = ".3g") -> str:
-    return "-" if x != x else f"{x:{fmt}}"
+    """3 significant digits, but a tenth for numbers of 10 and more (angles in degrees)."""
+    if x != x:
+        return "-"
+    return f"{x:.1f}" if abs(x) >= 10 and fmt == ".3g" else f"{x:{fmt}}"
 
 
 def _interval(v: float, lo: float, hi: float) -> str:
