@@ -57,7 +57,7 @@ def tallies_of(records: list[dict[str, Any]], kind: str = "slider"
             continue
         p = r["point"]
         t = out.setdefault((float(p[DT_KEY]), float(p[P_KEY])), sampling.Tally())
-        t.add((r.get("summary") or {}).get("outcome") if r.get("status") == "ok" else None)
+        t.add(sampling.outcome_of(r))
     return out
 
 

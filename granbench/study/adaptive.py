@@ -82,9 +82,7 @@ class Outcomes:
         rec = self._settled(task.id if isinstance(task, Task) else task["id"])
         if rec is None:
             return None
-        if rec["status"] != "ok":
-            return "failed"
-        return str((rec.get("summary") or {}).get("outcome", "undecided"))
+        return sampling.outcome_of(rec)
 
 
 def write_progress(store: Store, engine: str, plan: sampling.Plan, design: sampling.Design,

@@ -86,9 +86,9 @@ def _mean_rows(c: Comparison, study: str, baseline: str) -> list[dict[str, Any]]
     return rows
 
 
-def table_of(root: Path, c: Comparison | None = None) -> pd.DataFrame:
+def table_of(root: Path) -> pd.DataFrame:
     """The rows of one comparison study directory."""
-    c = c or compare_tables(Store(root))
+    c = compare_tables(Store(root))
     engines = sorted(c.points.engine.unique()) if len(c.points) else []
     baseline = "reference" if "reference" in engines else (engines[0] if engines else "")
     study = Path(root).name

@@ -10,6 +10,7 @@ The draws are seeded, so the same records give the same forecast.
 
 from __future__ import annotations
 
+import functools
 import math
 import random
 from dataclasses import dataclass
@@ -42,8 +43,7 @@ def known_outcomes(records: list[dict[str, Any]], kind: str, engine: str) -> Kno
         if r.get("kind") != kind or r.get("engine") != engine:
             continue
         key = (sampling.key_of(r["point"]), int(r["params"]["seed"]))
-        out[key] = ("failed" if r["status"] != "ok" else
-                    str((r.get("summary") or {}).get("outcome", "undecided")))
+        out[key] = sampling.outcome_of(r)
     return out
 
 
@@ -68,6 +68,7 @@ def forecast(design: sampling.Design, grid: list[dict[str, Any]], known: Known,
     seen: dict[sampling.PointKey, sampling.Tally] = {}  # every record, the current round's too
     for (p, _s), o in sorted(known.items()):
         seen.setdefault(p, sampling.Tally()).add(o)
+    estimate = functools.cache(lambda p: _estimate(p, seen))
     finals = []
     for rep in range(replays):
         rng = random.Random(seed * 100003 + rep)
@@ -77,7 +78,7 @@ def forecast(design: sampling.Design, grid: list[dict[str, Any]], known: Known,
             if (p, s) in known:
                 return known[(p, s)]
             if (p, s) not in drawn:
-                drawn[(p, s)] = "slid" if rng.random() < _estimate(p, seen) \
+                drawn[(p, s)] = "slid" if rng.random() < estimate(p) \
                     else "stopped"
             return drawn[(p, s)]
         finals.append(sampling.replay(design, grid, outcome).runs)

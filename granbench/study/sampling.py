@@ -113,6 +113,14 @@ class Plan:
         return [p for p, t in self.tallies.items() if bed_fails(t, design)]
 
 
+def outcome_of(record: dict[str, Any]) -> str:
+    """What a stored run says to the design: its outcome, "failed" for a run whose status is
+    not ok, "undecided" for an ok run without one."""
+    if record["status"] != "ok":
+        return "failed"
+    return str((record.get("summary") or {}).get("outcome", "undecided"))
+
+
 def key_of(point: dict[str, Any]) -> PointKey:
     return tuple(sorted(point.items()))
 
@@ -286,15 +294,14 @@ def window_points(points: list[PointKey], tallies: dict[PointKey, Tally], design
                   ) -> set[PointKey]:
     """The ends and tops of the rows whose window test could still be decided at
     `window_alpha` (window.could_show), below their cap and not closed as bed_fails."""
-    from granbench.study.window import could_show
+    from granbench.study.window import could_show, top_index
 
     out: set[PointKey] = set()
     for row in _rows(points).values():
         have = [p for p in row if tallies[p].n]
         if len(have) < 2:
             continue
-        phis = [tallies[p].phi for p in have]
-        top = have[phis.index(max(phis))]
+        top = have[top_index([tallies[p].k for p in have], [tallies[p].n for p in have])]
         tt = tallies[top]
         for end in {have[0], have[-1]} - {top}:
             te = tallies[end]

@@ -20,12 +20,17 @@ def end_p(k_end: int, n_end: int, k_top: int, n_top: int) -> float:
     return float(stats.fisher_exact(table, alternative="less").pvalue)
 
 
-def row_test(ks: Sequence[int], ns: Sequence[int]) -> tuple[int, float, float]:
-    """For a row in P* order (every n > 0): the index of the top (the first largest phi) and
-    the p of the lightest and of the heaviest end (1 where the end is the top)."""
+def top_index(ks: Sequence[int], ns: Sequence[int]) -> int:
+    """The top of a row in P* order (every n > 0): its first largest phi."""
     phis = [k / n for k, n in zip(ks, ns, strict=True)]
-    top = phis.index(max(phis))
-    last = len(phis) - 1
+    return phis.index(max(phis))
+
+
+def row_test(ks: Sequence[int], ns: Sequence[int]) -> tuple[int, float, float]:
+    """For a row in P* order (every n > 0): the index of the top (`top_index`) and the p of
+    the lightest and of the heaviest end (1 where the end is the top)."""
+    top = top_index(ks, ns)
+    last = len(ks) - 1
     light = 1.0 if top == 0 else end_p(ks[0], ns[0], ks[top], ns[top])
     heavy = 1.0 if top == last else end_p(ks[last], ns[last], ks[top], ns[top])
     return top, light, heavy
