@@ -97,10 +97,10 @@ drag-engines-report:
 	  data/drag-engines/compare/mean_test.csv docs/drag-engines/
 
 drag-report:
-	$(PYTHON) -m granbench report data/drag
+	$(PYTHON) -m granbench report data/drag --longer data/drag-long
 	mkdir -p docs/drag
 	cp data/drag/report/mu.png data/drag/report/mu.csv docs/drag/
-	$(PYTHON) -m granbench findings data/drag --slower data/drag-slow \
+	$(PYTHON) -m granbench findings data/drag --slower data/drag-slow --longer data/drag-long \
 	  --json docs/drag/findings.json > docs/drag/findings.txt
 
 point-load-report:

@@ -105,6 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "more runs the design will take, replayed from the current estimates")
     rp = sub.add_parser("report", help="figures and an HTML page from a study directory")
     rp.add_argument("dir", type=Path)
+    rp.add_argument("--longer", type=Path, metavar="DIR", help="drag: the same drag on a "
+                    "longer bed, drawn on the same mu(P*) figure")
 
     cp = sub.add_parser("compare", help="per engine: the same grid points' outcomes with "
                         "intervals, agreement flags, wall time (DIR/compare/index.html)")
@@ -136,6 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     fd.add_argument("dir", type=Path)
     fd.add_argument("--slower", type=Path, metavar="DIR",
                     help="drag: the same study at a lower speed (the quasi-static check)")
+    fd.add_argument("--longer", type=Path, metavar="DIR",
+                    help="drag: the same drag on a longer bed (the heavy end after the dig-in)")
     fd.add_argument("--drag", type=Path, metavar="DIR",
                     help="slider: a drag study of the same material, whose mu(P*) draws the "
                     "Amontons-Coulomb line on the mobile bed")

@@ -231,8 +231,13 @@ def _closed_status(store, spec: dict, engines: list[str]) -> tuple[int, list[str
 def cmd_report(args) -> int:
     from granbench.study.report import write_report
 
-    _study_json(_study_dir(args.dir))
-    print(write_report(args.dir))
+    spec = _study_json(_study_dir(args.dir))
+    longer = None
+    if args.longer is not None:
+        if spec.get("scene") != "drag":
+            raise InputError("--longer", "is for drag studies only")
+        longer = _study_dir(args.longer)
+    print(write_report(args.dir, longer=longer))
     return 0
 
 
@@ -265,28 +270,36 @@ def cmd_findings(args) -> int:
 
     root = _study_dir(args.dir)
     scene = _study_json(root).get("scene")
-    if scene == "point-load" and args.slower is None:
+    for name in ("slower", "longer"):
+        if scene != "drag" and getattr(args, name) is not None:
+            raise InputError(f"--{name}", "is for drag studies only")
+    if scene in ("drag", "point-load") and args.drag is not None:
+        raise InputError("--drag", "is for slider studies only")
+    if scene == "point-load":
         from granbench.study import threshold
 
         f = threshold.from_study(root)
         print("\n".join(threshold.point_lines(f)))
     elif scene == "drag":
         slower = None if args.slower is None else _study_dir(args.slower)
-        f = friction.from_study(root, slower)
-        print("\n".join(friction.drag_lines(f)))
-    else:
-        if args.slower is not None:
-            raise InputError("--slower", "is for drag studies only")
-        f = from_study(root)
-        print("\n".join(lines(f)))
-        if args.drag is not None:
-            from granbench.study import mobile_line
+        from granbench.study import longer_bed
 
+        f = friction.from_study(root, slower)
+        if args.longer is not None:  # checked before anything is printed
+            f["longer"] = longer_bed.from_studies(root, _study_dir(args.longer))
+        print("\n".join(friction.drag_lines(f)))
+        if "longer" in f:
+            print("\n".join(longer_bed.longer_lines(f["longer"])))
+    else:
+        from granbench.study import mobile_line
+
+        f = from_study(root)
+        if args.drag is not None:  # checked before anything is printed
             f["mobile_line"] = mobile_line.from_studies(root, _study_dir(args.drag),
                                                         f["theta_a_deg"])
+        print("\n".join(lines(f)))
+        if "mobile_line" in f:
             print("\n".join(mobile_line.mobile_lines(f["mobile_line"])))
-    if args.drag is not None and "mobile_line" not in f:
-        raise InputError("--drag", "is for slider studies only")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(f, indent=1, default=float))

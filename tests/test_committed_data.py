@@ -66,15 +66,17 @@ def test_committed_study_rebuilds_its_findings_and_phi_table(study):
 
 
 def test_committed_drag_study_rebuilds_its_findings_and_mu_table():
-    """data/drag (with data/drag-slow, the quasi-static check) -> docs/drag/findings.json and
-    mu.csv exactly (`make drag-report`)."""
-    from granbench.study import friction
+    """data/drag (with data/drag-slow, the quasi-static check, and data/drag-long, the heavy
+    end on a longer bed) -> docs/drag/findings.json and mu.csv exactly (`make drag-report`)."""
+    from granbench.study import friction, longer_bed
 
-    data, slow, docs = ROOT / "data" / "drag", ROOT / "data" / "drag-slow", ROOT / "docs" / "drag"
-    for d in (data, slow):
+    data, docs = ROOT / "data" / "drag", ROOT / "docs" / "drag"
+    slow, long = ROOT / "data" / "drag-slow", ROOT / "data" / "drag-long"
+    for d in (data, slow, long):
         assert (d / "records.jsonl.gz").exists(), f"{d}: records are committed packed"
-    _rebuilds(friction.from_study(data, slow), friction.mu_curve(Store(data).table("drag")),
-              docs, "mu.csv")
+    f = friction.from_study(data, slow)
+    f["longer"] = longer_bed.from_studies(data, long)
+    _rebuilds(f, friction.mu_curve(Store(data).table("drag")), docs, "mu.csv")
 
 
 def test_committed_point_load_study_rebuilds_its_findings_and_threshold_table():

@@ -181,14 +181,22 @@ def point_load_section(runs: pd.DataFrame, out: Path, title: str) -> str:
             "moved by it before any load, never a threshold)</h2>" + _table(curve))
 
 
-def drag_section(runs: pd.DataFrame, out: Path, title: str) -> str:
+def drag_section(runs: pd.DataFrame, out: Path, title: str,
+                 longer: tuple[str, pd.DataFrame] | None = None) -> str:
+    """longer: (label, runs) of the same drag on a longer bed, drawn as its own series
+    (mu.csv keeps this study's curve only)."""
     curve = _by_engine(runs, friction.mu_curve)
     curve.to_csv(out / "mu.csv", index=False)
     minima = {}
     for e, g in curve.groupby("engine") if len(curve) else ():
         p, _ = friction.minimum_of(g.p_star.to_numpy(float), g.mu_mean.to_numpy(float))
         minima[e] = (p, friction.mu_at(g, p))
-    png = figures.mu_figure(curve, title, out / "mu.png", minima)
+    drawn = curve
+    if longer is not None:
+        extra = _by_engine(longer[1], friction.mu_curve)
+        extra["engine"] = extra.engine + f", {longer[0]}"
+        drawn = pd.concat([curve, extra], ignore_index=True)
+    png = figures.mu_figure(drawn, title, out / "mu.png", minima)
     found = "; ".join(f"{e}: mu = {m:.3g} at P* = {p:.3g}" for e, (p, m) in minima.items()
                       if math.isfinite(p))
     return (_img(png, "friction coefficient against P*") + f"<p>Minimum of mu (parabola in "
@@ -207,8 +215,9 @@ SECTIONS: dict[str, Callable[..., str]] = {
     "drag": lambda spec, runs, keys, theta_a, out, title, ant: drag_section(runs, out, title)}
 
 
-def write_report(root: Path, ant_axis: bool = True) -> Path:
-    """root/report/: index.html and the scene's PNG and CSV files."""
+def write_report(root: Path, ant_axis: bool = True, longer: Path | None = None) -> Path:
+    """root/report/: index.html and the scene's PNG and CSV files. longer: a drag study of
+    the same drag on a longer bed, drawn on the mu(P*) figure (checked by longer_bed)."""
     root = Path(root)
     store = Store(root)
     try:
@@ -229,8 +238,15 @@ def write_report(root: Path, ant_axis: bool = True) -> Path:
     title = f"{spec['name']}: {kind} on {', '.join(engines)}, {packings}"
     theta_a = theta_a_of(spec, tilts)
     section = SECTIONS.get(kind)
-    body = (section(spec, runs, keys, theta_a, out, title, ant_axis) if section else
-            "<h2>Runs</h2>" + _table(runs.drop(columns=["id"])))
+    if longer is not None:
+        from granbench.study.longer_bed import from_studies
+
+        f = from_studies(root, longer)
+        label = f"{f['study']} ({f['length_d']:g} d bed, measured after {f['transient_d']:g} d)"
+        body = drag_section(runs, out, title, (label, Store(longer).table("drag")))
+    else:
+        body = (section(spec, runs, keys, theta_a, out, title, ant_axis) if section else
+                "<h2>Runs</h2>" + _table(runs.drop(columns=["id"])))
     theta = ""
     if len(tilts):
         for engine, g in tilts.groupby("engine", sort=True):
