@@ -187,6 +187,23 @@ def time_liggghts(n: int, settle: int, steps: int, reps: int) -> dict | None:
     return out
 
 
+def cpu() -> dict:
+    """The processor's model and its widest SIMD (numpy's loops dispatch on it, LIGGGHTS'
+    Debian build is compiled for the baseline x86-64), so that ratios from different
+    machines are not mixed up."""
+    info: dict = {"cpu_model": platform.processor() or platform.machine()}
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return info
+    fields = dict(line.split(":", 1) for line in text.splitlines() if ":" in line)
+    fields = {k.strip(): v.strip() for k, v in fields.items()}
+    flags = set(fields.get("flags", "").split())
+    info["cpu_model"] = fields.get("model name", info["cpu_model"])
+    info["simd"] = next((f for f in ("avx512f", "avx2", "avx", "sse4_2") if f in flags), "")
+    return info
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 2000, 4000, 8000])
@@ -216,7 +233,8 @@ def main() -> int:
                          "dt_over_rayleigh": DT / dt_r, "per_row": COLS, "skin_m": SKIN,
                          "settle_steps": args.settle, "model": "hertz"},
                  "machine": {"python": platform.python_version(), "numpy": np.__version__,
-                             "cpu_count": os.cpu_count(), "load_avg_start": os.getloadavg()}}
+                             "cpu_count": os.cpu_count(), **cpu(),
+                             "load_avg_start": os.getloadavg()}}
     res["reference"] = []
     for n in args.sizes:
         r = time_reference(n, args.settle, args.steps, args.reps)
