@@ -162,13 +162,12 @@ def study_engines(spec: dict) -> list[str]:
 
 
 def cmd_status(args) -> int:
+    from granbench.study.spec import grid_points
     from granbench.study.store import Store
 
     store = Store(_study_dir(args.dir))
     spec = _study_json(args.dir)
-    n_points = 1
-    for values in spec["grid"].values():
-        n_points *= len(values)
+    n_points = len(grid_points(spec["grid"]))
     per_engine = spec["repeats"] * (n_points + (spec["theta_a"] == "tilt"))
     engines = study_engines(spec)
     counts = {e: {"ok": 0, "failed": 0} for e in engines}
