@@ -110,8 +110,8 @@ def test_version_line_and_refused_cases(tmp_path: Path) -> None:
     assert parse_version("banner\n" + line + "\n") == "29 Sep 2021 Update 2"
     assert parse_version("no such line") is None
     with pytest.raises(InputError) as exc:
-        ENGINE.render("point_bed", {"dimension": 2}, tmp_path)
-    assert "point_bed" in str(exc.value) and "tilt" in str(exc.value)
+        ENGINE.render("sinter", {}, tmp_path)
+    assert "sinter" in str(exc.value) and "point_load" in str(exc.value)
 
 
 # --- verification items on the real binary ------------------------------------------------------

@@ -122,11 +122,13 @@ def _engine_thresholds(name, tmp_path):
 
 
 @pytest.mark.parametrize("name", ["reference", "liggghts",
-                                  pytest.param("yade", marks=[pytest.mark.yade])])
+                                  pytest.param("yade", marks=[pytest.mark.yade]),
+                                  pytest.param("lammps", marks=[pytest.mark.lammps])])
 def test_threshold_at_each_angle(name, tmp_path, monkeypatch):
     monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))  # one packing, fresh
-    if name == "liggghts" and shutil.which("liggghts") is None:
-        pytest.skip("liggghts not installed")
+    binary = {"liggghts": "liggghts", "lammps": "lmp"}.get(name)
+    if binary and shutil.which(binary) is None:
+        pytest.skip(f"{name} not installed")
     ps = _engine_thresholds(name, tmp_path)
     print(name, ps)
     assert all(math.isfinite(v) and v > 0 for v in ps.values())
@@ -156,19 +158,22 @@ def _disk_params():
     return validate(pl.PointLoadParams(**SMALL, thickness_d=2.0))
 
 
-@pytest.mark.yade
-@needs_yade
+@pytest.mark.parametrize("name", [pytest.param("yade", marks=[pytest.mark.yade]),
+                                  pytest.param("lammps", marks=[pytest.mark.lammps])])
 @pytest.mark.parametrize("model", ["hooke", "hertz"])
-def test_yade_disk_rests_at_its_2d_weight(tmp_path, model):
+def test_disk_rests_at_its_2d_weight(tmp_path, model, name):
     """Disks on the base (point_bed): each sinks by its weight's overlap with the 2D mass
     m = rho pi r^2 t (hooke m g / kn_wall, hertz (3 m g / (4 E* sqrt(r)))^(2/3)), and the
-    out-of-plane coordinate stays exactly 0 (blocked DOF). Measured: within 2e-4 (a
-    sphere's mass, a third of these disks', would sink 52 % (hertz) or 67 % (hooke) less)."""
+    out-of-plane coordinate stays exactly 0 (YADE: blocked DOF; LAMMPS: enforce2d). Measured:
+    within 2e-4 on YADE (a sphere's mass, a third of these disks', would sink 52 % (hertz) or
+    67 % (hooke) less): LAMMPS' read_data gives a sphere's mass, which the deck resets."""
+    if get_engine(name).find() is None:
+        pytest.skip(f"{name} not installed")
     p = validate(dataclasses.replace(_disk_params(), model=model))
     r = p.diameter_m / 2
     grains = _disks([0.25 * p.lx, 0.5 * p.lx, 0.75 * p.lx], [r + 1e-4, r + 3e-4, r + 5e-4], r)
     ctx = pl.bed_context(p, grains)
-    run, tables = run_case(get_engine("yade"), "point_bed", ctx, tmp_path, timeout_s=120,
+    run, tables = run_case(get_engine(name), "point_bed", ctx, tmp_path, timeout_s=120,
                            inputs={"grains": grains})
     assert run.ok, run.message + "\n" + run.log_tail
     g = tables["grains"]
@@ -186,6 +191,7 @@ def test_yade_disk_rests_at_its_2d_weight(tmp_path, model):
 
 @pytest.mark.parametrize("name", [pytest.param("yade", marks=[pytest.mark.yade]),
                                   pytest.param("liggghts", marks=[pytest.mark.liggghts]),
+                                  pytest.param("lammps", marks=[pytest.mark.lammps]),
                                   "reference"])
 def test_disks_roll_with_a_disk_inertia(tmp_path, name):
     """Three disks on the base, gravity tilted to 10 deg (point_load's rest, no load): rolling
@@ -258,9 +264,10 @@ CROSS_TOL = 0.35
 
 @pytest.mark.yade
 @pytest.mark.liggghts
+@pytest.mark.lammps
 def test_engines_agree_on_the_same_layer(tmp_path, monkeypatch):
-    """One settled layer (seed 0, reference engine), loaded on YADE, LIGGGHTS and the
-    reference at Delta-theta 10 deg: (max - min) / mean of the three P* < 0.35.
+    """One settled layer (seed 0, reference engine), loaded on YADE, LIGGGHTS, the reference
+    and LAMMPS at Delta-theta 10 deg: (max - min) / mean of the four P* < 0.35.
 
     Why 0.35: the engines differ in details far below the grain scale (YADE: leapfrog steps,
     dashpots sized for the mean disk mass, a Coulomb cap on the elastic shear force only),
@@ -269,9 +276,11 @@ def test_engines_agree_on_the_same_layer(tmp_path, monkeypatch):
     loaded on LIGGGHTS: P* over 7 packings (seeds 1-4 settled by LIGGGHTS, seed 0 settled by
     each engine) 3.8 to 11.6, coefficient of variation 0.37. The three engines on one layer
     differed by 3 to 25 % (7 layers); on this one P* = 3.94 / 3.80 / 3.69 (YADE, LIGGGHTS,
-    reference: 7 %). Each run also starts its load relaxed and ends by the slope criterion."""
+    reference: 7 %) when first measured, and 3.50 / 3.93 / 3.46 / 3.39 (the same three and
+    LAMMPS: 15 %) as the scene runs now. Each run also starts its load relaxed and ends by
+    the slope criterion."""
     monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))
-    engines = {n: get_engine(n) for n in ("yade", "liggghts", "reference")}
+    engines = {n: get_engine(n) for n in ("yade", "liggghts", "reference", "lammps")}
     missing = [n for n, e in engines.items() if e.find() is None]
     if missing:
         pytest.skip(f"not installed: {missing}")

@@ -24,7 +24,8 @@ from granbench.study.store import Store
 # small and fast, as tests/test_point_load.py
 SMALL = dict(n_disks=300, width_d=20.0, timestep_fraction=0.3, relax_s=0.1)
 ENGINES = ["reference", pytest.param("liggghts", marks=[pytest.mark.liggghts]),
-           pytest.param("yade", marks=[pytest.mark.yade])]
+           pytest.param("yade", marks=[pytest.mark.yade]),
+           pytest.param("lammps", marks=[pytest.mark.lammps])]
 
 
 def test_crossing_time_interpolates_the_first_crossing_after_the_rest():

@@ -24,6 +24,8 @@ and `fix wall/gran granular` (one pair_coeff per pair of types, see `pair_coeffs
             where epsd2's k_t = 8 G* a grows with the overlap. k_roll = 8 G* a0, a0 the contact
             radius sqrt(R* d) of the case's typical contact (`typical_contact_radius`). No
             rolling dashpot, as epsd2.
+2D (point_bed, point_load): LIGGGHTS' x-y plane; read_data gives a disk a sphere's mass, which
+the deck resets with `set density/disc` to rho t, and `nve/sphere disc` gives I = m r^2 / 2.
 Differences that remain (docs/engines.md): LAMMPS caps spring + dashpot in the tangential
 direction where LIGGGHTS caps the spring and drops the dashpot, the wall fix puts the tangential
 torque at R where LIGGGHTS puts it at R - d/2, and k_roll is one number per pair of types.
@@ -50,16 +52,19 @@ from granbench.engines.liggghts import (
     _domain,
     _materials,
     grain_groups,
+    planar,
     plate_atoms,
     plate_table,
+    to_xy,
     with_grains,
     write_data_file,
 )
 from granbench.errors import InputError
 
 _VERSION = re.compile(r"Massively Parallel Simulator - (.+?)\s*$")
-# the decks there are: the 2D point-load scenes are not written for LAMMPS
-CASES = ("impact", "incline", "gas", "column", "bed", "tilt", "slider", "drag")
+# the decks there are (point_bed / point_load: the 2D layer scenes, LIGGGHTS' x-y plane)
+CASES = ("impact", "incline", "gas", "column", "bed", "tilt", "slider", "drag", "point_bed",
+         "point_load")
 
 
 def tsuji_poly(cor: float) -> float:
@@ -85,6 +90,8 @@ def typical_contact_radius(ctx: dict[str, Any], grains: pd.DataFrame | None, e_p
     else the static contact under one grain's weight (exact for a sphere at rest on a plane)."""
     r = float(ctx["radius"])
     m = contact.sphere_mass(r, float(ctx["density"]))
+    if ctx.get("dimension") == 2:  # a disk of thickness t
+        m = math.pi * r * r * float(ctx["density"]) * float(ctx["thickness"])
     g = float(ctx.get("gravity", 0.0)) or 9.81
     weight = m * g * math.cos(math.radians(float(ctx.get("theta_deg", 0.0))))
     a_pair = math.sqrt(r / 2 * _hertz_overlap(weight, r / 2, e_pair))
@@ -154,9 +161,10 @@ def derived(ctx: dict[str, Any], grains: pd.DataFrame | None) -> dict[str, Any]:
     ntypes = _materials(ctx, 1.0, 1.0)["lig_ntypes"]
     pairs, wall = pair_coeffs(ctx, a_pair, a_wall, ntypes)
     th = math.radians(ctx.get("theta_deg", 0.0))
+    grav = ([math.sin(th), -math.cos(th), 0.0] if ctx.get("dimension") == 2  # the x-y plane
+            else [math.sin(th), 0.0, -math.cos(th)])
     out: dict[str, Any] = {"lmp_ntypes": ntypes, "lmp_pairs": pairs, "lmp_wall": wall,
-                           "lmp_a_pair": a_pair, "lmp_a_wall": a_wall,
-                           "lmp_grav_dir": [math.sin(th), 0.0, -math.cos(th)],
+                           "lmp_a_pair": a_pair, "lmp_a_wall": a_wall, "lmp_grav_dir": grav,
                            "lmp_gravity": float(ctx.get("gravity", 0.0))}
     out.update(_lmp(_domain(ctx)))
     return out
@@ -186,11 +194,23 @@ class Lammps(Liggghts):
 
     def render(self, case: str, context: dict[str, Any], rundir: Path,
                inputs: Mapping[str, pd.DataFrame] | None = None) -> Path:
-        if case not in CASES or context["domain"] == "layer_2d":
+        if case not in CASES:
             raise InputError("case", f"{case!r} has no LAMMPS deck; allowed with lammps: "
                              + ", ".join(CASES))
         ctx, grains = with_grains(context, inputs or {})
-        ctx.update(derived(ctx, grains))
+        if ctx.get("dimension") == 2:
+            # the contract's x-z plane as LAMMPS' x-y plane (as LIGGGHTS); the typical
+            # contacts are measured on the contract table (z up), the deck gets x-y
+            flat = planar(ctx)
+            ctx["box_lo"], ctx["box_hi"] = flat.pop("box_lo"), flat.pop("box_hi")
+            ctx.update(derived(ctx, grains))
+            ctx.update(_lmp(flat))
+            # LAMMPS' read_data makes a sphere's mass 4/3 pi r^3 rho in 2D too: the deck
+            # resets it with `set density/disc` to this areal density (m = pi r^2 rho t)
+            ctx["lmp_areal_density"] = float(ctx["density"]) * float(ctx["thickness"])
+            grains = to_xy(grains)
+        else:
+            ctx.update(derived(ctx, grains))
         if grains is not None:
             ctx.update(_lmp(grain_groups(grains)))
             ctx["lmp_data_file"] = DATA_FILE
