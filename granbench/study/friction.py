@@ -360,7 +360,9 @@ def drag_lines(f: dict[str, Any]) -> list[str]:
                    f"{e['p_star_lowest']:g}): lightest P* {e['p_star_light']:g} +"
                    f"{num(e['excess_light'])} (p {num(e['p_light_higher'])}), heaviest P* "
                    f"{e['p_star_heavy']:g} +{num(e['excess_heavy'])} (p "
-                   f"{num(e['p_heavy_higher'])}): {'a minimum' if e['bounded'] else 'not shown'}")
+                   f"{num(e['p_heavy_higher'])}): {'a minimum' if e['bounded'] else 'not shown'}"
+                   + ("; the lowest mean is at an end of the grid: that side cannot be tested"
+                      if e["p_star_lowest"] in (e["p_star_light"], e["p_star_heavy"]) else ""))
     t = f["track"]
     out.append(f"plate depth below the surface / (P* d): {num(t['ratio'])} [{num(t['lo'])}, "
                f"{num(t['hi'])}] over {t['n']} runs (paper 0.4; bounds 0.12-1.7)")
