@@ -114,6 +114,41 @@ def test_version_line_and_refused_cases(tmp_path: Path) -> None:
     assert "sinter" in str(exc.value) and "point_load" in str(exc.value)
 
 
+def test_2d_decks_make_disks_and_3d_decks_keep_spheres(tmp_path: Path) -> None:
+    """Rendering only (no binary): a 2D layer deck resets read_data's sphere mass to the
+    areal density rho t and rotates disks (nve/sphere disc) in LAMMPS' x-y plane, with the
+    contract's z as y in the data file; a 3D bed deck has neither. A 2D case without
+    dimension 2 is refused in one line."""
+    import numpy as np
+    import pandas as pd
+
+    from granbench.params import validate
+    from granbench.scenes import bed, point_load
+
+    for d in ("2d", "3d", "bad"):
+        (tmp_path / d).mkdir()
+    p = validate(point_load.PointLoadParams(n_disks=40, width_d=10.0))
+    grains = pd.DataFrame({"id": [1, 2], "x": [0.004, 0.01], "y": 0.0, "z": [0.0011, 0.003],
+                           "radius": p.diameter_m / 2, "frozen": [False, False]})
+    deck = ENGINE.render("point_bed", point_load.bed_context(p, grains), tmp_path / "2d",
+                         {"grains": grains}).read_text()
+    assert "dimension       2" in deck and "nve/sphere disc" in deck
+    rho_t = p.density_kg_m3 * p.thickness_m
+    assert f"set             group all density/disc {rho_t!r}" in deck
+    assert "gravity" in deck and "vector 0.0 -1.0 0.0" in deck
+    atoms = (tmp_path / "2d" / "grains.data").read_text().split("Atoms")[1].split()
+    assert np.allclose([float(v) for v in atoms[4:7]], [0.004, 0.0011, 0.0])  # x, y = z, 0
+    b = validate(bed.BedParams(length_d=6.0, width_d=4.0, depth_d=2.0))
+    cloud = grains.assign(y=0.002, z=[0.004, 0.008])
+    deck3 = ENGINE.render("bed", bed.bed_context(b, cloud), tmp_path / "3d",
+                          {"grains": cloud}).read_text()
+    assert "disc" not in deck3 and "nve/sphere" in deck3
+    with pytest.raises(InputError) as exc:
+        ENGINE.render("point_bed", {**point_load.bed_context(p, grains), "dimension": 3},
+                      tmp_path / "bad", {"grains": grains})
+    assert exc.value.field == "dimension" and "allowed: 2" in str(exc.value)
+
+
 # --- verification items on the real binary ------------------------------------------------------
 
 ITEMS = ["co1-hertz-pair", "co2-hertz-wall", "co3-hertz-e0.25", "co3-hooke-e0.40",

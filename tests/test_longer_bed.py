@@ -56,12 +56,30 @@ def test_difference_is_welch_and_a_rising_heavy_end_is_found():
     assert f["all_steady"]
 
 
-def test_a_flat_heavy_end_is_not_shown_higher_and_an_unsettled_point_counts():
-    flat = _runs(lambda p: 0.3, 6, [1.0, 2.0, 20.0], undecided={(2.0, 3)}, seed=3)
-    f = longer_bed.bed_comparison(flat, flat, 6)
-    assert not f["heavy"]["higher"]
+def test_a_flat_heavy_end_is_rarely_shown_higher():
+    """No rise: over 40 seeds the one-sided test (on a minimum picked from the same data, so
+    optimistic) says "higher" at most at a few times its nominal 5 %."""
+    shown = 0
+    for seed in range(40):
+        flat = _runs(lambda p: 0.3, 6, [1.0, 2.0, 20.0], seed=seed)
+        shown += longer_bed.bed_comparison(flat, flat, 6)["heavy"]["higher"]
+    assert shown <= 6
+
+
+def test_an_unsettled_or_missing_point_is_not_steady_and_nothing_untestable_gets_a_p():
+    some = _runs(lambda p: 0.3, 6, [1.0, 2.0, 20.0], undecided={(2.0, 3)}, seed=3)
+    f = longer_bed.bed_comparison(some, some, 6)
     assert not f["all_steady"]  # P* 2 has 5 steady packings of 6
     assert f["rows"][0]["difference"] == pytest.approx(0.0)
+    done = _runs(lambda p: 0.3, 6, [1.0, 2.0], seed=4)
+    g = longer_bed.bed_comparison(done, done, 6, grid=[1.0, 2.0, 20.0])
+    assert g["missing_p_star"] == [20.0] and not g["all_steady"]
+    one = _runs(_rising, 1, [1.0, 20.0], seed=5)  # one packing: no paired test
+    h = longer_bed.bed_comparison(one, one, 1)["heavy"]
+    assert not h["testable"] and not h["higher"] and np.isnan(h["p_heavy_higher"])
+    assert "cannot be tested" in "\n".join(longer_bed.longer_lines(
+        {**longer_bed.bed_comparison(one, one, 1), "study": "x", "length_d": 50.0,
+         "short_length_d": 40.0, "transient_d": 12.5, "measure_d": 30.0}))
 
 
 def _study(tmp: Path, name: str, **fixed) -> Path:
@@ -86,6 +104,31 @@ def test_from_studies_refuses_another_drag(tmp_path):
         longer_bed.from_studies(short, faster)
     with pytest.raises(InputError, match="not longer"):
         longer_bed.from_studies(longer, short)
+    other = _study(tmp_path, "other-engine")
+    spec = json.loads((other / "study.json").read_text())
+    (other / "study.json").write_text(json.dumps({**spec, "engine": "yade", "engines": ["yade"]}))
+    with pytest.raises(InputError, match="same engines"):
+        longer_bed.from_studies(short, other)
+    # a key one file leaves out takes the scene's default: the same as writing it
+    bare = _study(tmp_path, "bare", length_d=40.0, transient_d=2.5)
+    spec = json.loads((bare / "study.json").read_text())
+    del spec["fixed"]["n_windows"]
+    (bare / "study.json").write_text(json.dumps(spec))
+    assert longer_bed.from_studies(bare, longer)["rows"]
+
+
+def test_report_draws_the_longer_bed_as_its_own_series(tmp_path):
+    from granbench.study.report import write_report
+
+    short = _study(tmp_path, "short", length_d=40.0, transient_d=2.5)
+    write_report(short)
+    alone = (short / "report" / "mu.png").read_bytes()
+    write_report(short)
+    assert (short / "report" / "mu.png").read_bytes() == alone  # the figure is reproducible
+    write_report(short, longer=ROOT / "data" / "drag-long")
+    assert (short / "report" / "mu.png").read_bytes() != alone  # and the series is drawn
+    curve = pd.read_csv(short / "report" / "mu.csv")
+    assert set(curve.engine) == {"liggghts"}  # mu.csv keeps the study's own curve
 
 
 @pytest.mark.parametrize("cmd", [["findings", "data/point-load", "--longer", "data/drag-long"],

@@ -198,7 +198,8 @@ def test_disks_roll_with_a_disk_inertia(tmp_path, name):
     without slip (tan 10 deg < 3 mu) they accelerate at g sin / (1 + I/(m r^2)) = 2/3 g sin
     for a disk (5/7 g sin for a sphere's inertia: 13 % less KE), so after the rest T the
     translational KE is sum 1/2 m (2/3 g sin T)^2 with the 2D masses. Measured: within
-    0.05 % on all three engines (LIGGGHTS' 2D disks too roll with I = m r^2/2)."""
+    0.05 % on all four engines (LIGGGHTS' and LAMMPS' 2D disks too roll with I = m r^2/2);
+    asserted to 0.5 %, under the 13 % a sphere's inertia would give."""
     if get_engine(name).find() is None:
         pytest.skip(f"{name} not installed")
     p = _disk_params()

@@ -77,7 +77,21 @@ def _drag() -> list[str]:
             f"+{e['excess_heavy']:.2f} at P* = {e['p_star_heavy']:g} (p {e['p_heavy_higher']:.1g})",
             _interval(t["ratio"], t["lo"], t["hi"], ".3g") + " P* d",
             f"{c['runs']} of 48 runs", f"{c['engine_hours']:.1f} engine-hours",
-            f"{c['undecided']} of {c['runs']} runs"] + _speed(f["speed"]["rows"])
+            f"{c['undecided']} of {c['runs']} runs"] + _speed(f["speed"]["rows"]) \
+        + _longer(f["longer"])
+
+
+def _longer(g: dict) -> list[str]:
+    """The heavy end on the longer bed (`findings --longer data/drag-long`)."""
+    rows, h = g["rows"], g["heavy"]
+    steady = sum(r["n_long"] for r in rows)
+    runs = steady + sum(r["undecided_long"] + r["failed_long"] for r in rows)
+    return [f"{steady} of {runs} runs steady", f"{g['engine_hours']:.1f} engine-hours",
+            "mu " + " / ".join(f"{r['mu_long']:.3f}" for r in rows) + " at P* "
+            + " / ".join(f"{r['p_star']:g}" for r in rows),
+            f"+{h['excess_heavy']:.2f} at P* {h['p_star_heavy']:g} above P* "
+            f"{h['p_star_lowest']:g}, paired over {h['n_heavy']} packings (p "
+            f"{h['p_heavy_higher']:.1g})"]
 
 
 def _speed(rows: list[dict]) -> list[str]:

@@ -198,6 +198,9 @@ class Lammps(Liggghts):
             raise InputError("case", f"{case!r} has no LAMMPS deck; allowed with lammps: "
                              + ", ".join(CASES))
         ctx, grains = with_grains(context, inputs or {})
+        if case.startswith("point_") and ctx.get("dimension") != 2:
+            raise InputError("dimension", f"{ctx.get('dimension')!r} is not allowed for "
+                             f"{case} with lammps; allowed: 2")
         if ctx.get("dimension") == 2:
             # the contract's x-z plane as LAMMPS' x-y plane (as LIGGGHTS); the typical
             # contacts are measured on the contract table (z up), the deck gets x-y

@@ -187,6 +187,10 @@ def mu_figure(curve: pd.DataFrame, title: str, path: Path,
         err = np.vstack([(c.mu_mean - c.mu_lo).fillna(0.0), (c.mu_hi - c.mu_mean).fillna(0.0)])
         ax.errorbar(c.p_star, c.mu_mean, yerr=err, fmt="o-", capsize=3, color=f"C{i}",
                     label=f"{engine}: $\\mu$ (mean, 95 % interval over packings)")
+        one = c[c.n < 2]  # a single packing has no interval: drawn hollow, not as exact
+        if len(one):
+            ax.plot(one.p_star, one.mu_mean, "o", color="white", mec=f"C{i}", ms=7,
+                    label=f"{engine}: one packing (no interval)")
         p_min = (minima or {}).get(engine, (math.nan, math.nan))[0]
         if math.isfinite(p_min):
             ax.axvline(p_min, color=f"C{i}", ls="--", lw=1,

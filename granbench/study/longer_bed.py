@@ -40,11 +40,15 @@ def _welch(x: pd.Series, y: pd.Series) -> tuple[float, float, float]:
     return float(ci.low), float(ci.high), float(test.pvalue)
 
 
-def bed_comparison(short: pd.DataFrame, long: pd.DataFrame, packings: int) -> dict[str, Any]:
-    """The two beds per P* of the longer study, and its own heavy side (see the module)."""
+def bed_comparison(short: pd.DataFrame, long: pd.DataFrame, packings: int,
+                   grid: list[float] | None = None) -> dict[str, Any]:
+    """The two beds per P* of the longer study, and its own heavy side (see the module).
+    grid: the longer study's P* values, so that a point with no run yet counts as not steady
+    (default: the P* its records have)."""
     a, b = friction.mu_curve(short), friction.mu_curve(long)
     gs, gl = friction.steady(short), friction.steady(long)
     rows = []
+    missing = sorted(set(map(float, grid or [])) - set(b.p_star.astype(float)))
     for r in b.itertuples():
         x = gs[gs.p_star == r.p_star].mu.astype(float)
         y = gl[gl.p_star == r.p_star].mu.astype(float)
@@ -63,9 +67,15 @@ def bed_comparison(short: pd.DataFrame, long: pd.DataFrame, packings: int) -> di
     heavy = {k: ends.get(k, math.nan) for k in
              ("p_star_lowest", "mu_lowest", "p_star_heavy", "mu_heavy", "excess_heavy",
               "n_heavy", "p_heavy_higher")}
-    heavy["higher"] = bool(heavy["p_heavy_higher"] < 0.05)
-    return {"rows": rows, "heavy": heavy, "packings": packings,
-            "all_steady": bool(rows and all(r["n_long"] >= packings for r in rows)),
+    # friction.ends puts p = 1 where there is nothing to test: no p-value is reported then
+    heavy["testable"] = bool(heavy["n_heavy"] >= 2
+                             and heavy["p_star_lowest"] != heavy["p_star_heavy"])
+    if not heavy["testable"]:
+        heavy["p_heavy_higher"] = math.nan
+    heavy["higher"] = bool(heavy["testable"] and heavy["p_heavy_higher"] < 0.05)
+    return {"rows": rows, "heavy": heavy, "packings": packings, "missing_p_star": missing,
+            "all_steady": bool(rows and not missing
+                               and all(r["n_long"] >= packings for r in rows)),
             "engine_hours": float(long.wall_s.sum() / 3600.0)}
 
 
@@ -73,6 +83,7 @@ def from_studies(root: Path, longer: Path) -> dict[str, Any]:
     """bed_comparison() of two drag study directories (live or packed); InputError when
     `longer` is not a drag study or differs from `root` in more than FREE."""
     from granbench.errors import InputError
+    from granbench.scenes.drag import DragParams
     from granbench.study.store import Store
 
     specs = {}
@@ -81,21 +92,30 @@ def from_studies(root: Path, longer: Path) -> dict[str, Any]:
         if spec["scene"] != "drag":
             raise InputError("--longer", f"{path}: not a drag study (it runs {spec['scene']})")
         specs[path] = spec
-    fa, fb = specs[root].get("fixed", {}), specs[longer].get("fixed", {})
-    differ = sorted(k for k in (set(fa) | set(fb)) - FREE if fa.get(k) != fb.get(k))
+    engines = [sorted(spec.get("engines") or [spec["engine"]]) for spec in specs.values()]
+    if engines[0] != engines[1] or set(specs[longer]["grid"]) != {"p_star"}:
+        raise InputError("--longer", f"{longer} must sweep p_star only on the same engines "
+                         f"as {root} ({', '.join(engines[0])})")
+    defaults = DragParams()
+    # unset keys take the scene's defaults, so that two files that leave them out agree
+    fa, fb = ({k: spec.get("fixed", {}).get(k, getattr(defaults, k, None))
+               for k in set(specs[root].get("fixed", {})) | set(specs[longer].get("fixed", {}))
+               | FREE} for spec in specs.values())
+    differ = sorted(k for k in set(fa) - FREE if fa[k] != fb[k])
     if differ:
         raise InputError("--longer", f"{longer} is not the same drag on a longer bed: "
                          f"{', '.join(differ)} differ (only {', '.join(sorted(FREE))} may)")
-    if float(fb.get("length_d", 0.0)) <= float(fa.get("length_d", 0.0)):
-        raise InputError("--longer", f"{longer}: its bed (length_d {fb.get('length_d')}) is "
-                         f"not longer than {root}'s ({fa.get('length_d')})")
+    if float(fb["length_d"]) <= float(fa["length_d"]):
+        raise InputError("--longer", f"{longer}: its bed (length_d {fb['length_d']:g}) is "
+                         f"not longer than {root}'s ({fa['length_d']:g})")
     long = Store(longer).table("drag")
     if not len(long):
         raise InputError("--longer", f"{longer}: no drag runs recorded yet")
-    out = bed_comparison(Store(root).table("drag"), long, int(specs[longer]["repeats"]))
+    out = bed_comparison(Store(root).table("drag"), long, int(specs[longer]["repeats"]),
+                         list(specs[longer]["grid"]["p_star"]))
     out.update({"study": specs[longer]["name"], "length_d": float(fb["length_d"]),
-                "short_length_d": float(fa.get("length_d", math.nan)),
-                "transient_d": fb.get("transient_d"), "measure_d": fb.get("measure_d")})
+                "short_length_d": float(fa["length_d"]),
+                "transient_d": float(fb["transient_d"]), "measure_d": float(fb["measure_d"])})
     return out
 
 
@@ -104,7 +124,9 @@ def longer_lines(f: dict[str, Any]) -> list[str]:
     out = [f"on a longer bed ({f['study']}: {f['length_d']:g} d instead of "
            f"{f['short_length_d']:g} d, {num(f['transient_d'])} d of start-up, then "
            f"{num(f['measure_d'])} d; {f['engine_hours']:.2f} engine-hours): mu per P*, "
-           "longer bed against this one (Welch's 95 % interval of the difference):"]
+           "longer bed against this one (Welch's 95 % interval of the difference; both "
+           "means are over the runs that settled, which on the shorter bed may be the plates "
+           "that dug in least):"]
     for r in f["rows"]:
         out.append(f"  P* {r['p_star']:g}: {num(r['mu_long'])} [{num(r['lo_long'])}, "
                    f"{num(r['hi_long'])}] steady {r['n_long']} (undecided "
@@ -112,10 +134,18 @@ def longer_lines(f: dict[str, Any]) -> list[str]:
                    f"{r['n_short']} (undecided {r['undecided_short']}): "
                    f"{r['difference']:+.3f} [{num(r['lo'])}, {num(r['hi'])}]")
     h = f["heavy"]
-    out.append(f"heavy side on the longer bed (one-sided paired t over {h['n_heavy']} packings): "
-               f"P* {num(h['p_star_heavy'])} +{num(h['excess_heavy'])} above the lowest mean at "
-               f"P* {num(h['p_star_lowest'])} (p {num(h['p_heavy_higher'])}): "
-               + ("higher" if h["higher"] else "not shown higher"))
+    if h["testable"]:
+        out.append(f"heavy side on the longer bed (one-sided paired t over {h['n_heavy']} "
+                   f"packings): P* {num(h['p_star_heavy'])} +{num(h['excess_heavy'])} above "
+                   f"the lowest mean at P* {num(h['p_star_lowest'])} (p "
+                   f"{num(h['p_heavy_higher'])}): "
+                   + ("higher" if h["higher"] else "not shown higher"))
+    else:
+        out.append(f"heavy side on the longer bed: cannot be tested ({h['n_heavy']} packings "
+                   f"steady at both P* {num(h['p_star_heavy'])} and the lowest mean's P* "
+                   f"{num(h['p_star_lowest'])})")
     out.append(f"every P* steady on {f['packings']} packings: "
-               + ("yes" if f["all_steady"] else "no"))
+               + ("yes" if f["all_steady"] else "no")
+               + (f" (no runs yet at P* {', '.join(f'{p:g}' for p in f['missing_p_star'])})"
+                  if f["missing_p_star"] else ""))
     return out
