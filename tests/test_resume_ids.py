@@ -21,8 +21,9 @@ from granbench.study.store import Store
 from granbench.study.tasks import point_task, scene_tasks, theta_of, tilt_task
 
 ROOT = Path(__file__).resolve().parent.parent
-COMPLETE = ["drag", "drag-slow", "drag-engines", "fig3a-travel", "sinkage-stiffness", "compare"]
-PARTIAL = ["point-load", "slider-friction", "drag-long"]
+COMPLETE = ["drag", "drag-slow", "drag-engines", "drag-long", "fig3a-travel",
+            "sinkage-stiffness", "compare"]
+PARTIAL = ["point-load", "slider-friction"]
 ADAPTIVE = ["paper-fig3a", "fig3a-long"]
 
 
