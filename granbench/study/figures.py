@@ -181,7 +181,7 @@ def threshold_figure(curve: pd.DataFrame, runs: pd.DataFrame, title: str, path: 
 def mu_figure(curve: pd.DataFrame, title: str, path: Path,
               minima: dict[str, tuple[float, float]] | None = None) -> Path:
     """Drag friction coefficient mu vs P* (log axis) per engine with its spread and minimum."""
-    fig, ax = plt.subplots(figsize=(6.0, 4.4), dpi=120)
+    fig, ax = plt.subplots(figsize=(6.0, 5.4), dpi=120)
     for i, (engine, c) in enumerate(curve.groupby("engine", sort=True)):
         c = c.dropna(subset=["mu_mean"])
         err = np.vstack([(c.mu_mean - c.mu_lo).fillna(0.0), (c.mu_hi - c.mu_mean).fillna(0.0)])
@@ -200,7 +200,8 @@ def mu_figure(curve: pd.DataFrame, title: str, path: Path,
     _plain_log(ax.xaxis)
     ax.set_xlabel(P_LABEL)
     ax.set_ylabel(r"friction coefficient $\mu$")
-    ax.legend(fontsize=7)
+    # below the axes: inside, it hides the heavy end, where the curve rises
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1)
     return _save(fig, ax, title, path)
 
 
