@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade lammps
 
-.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report fig3a-long-report sinkage-report drag-engines-report drag-report point-load-report agreement-report compare-report compare clean
+.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report fig3a-long-report sinkage-report drag-engines-report point-load-engines-report drag-report point-load-report agreement-report compare-report compare clean
 
 setup: engines install
 
@@ -41,7 +41,7 @@ paper:
 
 # The committed studies' figures, tables and findings, rebuilt from data/ without an engine.
 paper-report: fig3a-report fig3a-travel-report fig3a-long-report drag-report point-load-report \
-  drag-engines-report compare-report sinkage-report agreement-report
+  drag-engines-report point-load-engines-report compare-report sinkage-report agreement-report
 
 # the engines' agreement table from the comparison studies committed so far
 AGREEMENT_DIRS = $(dir $(wildcard data/compare/study.json data/point-load-engines/study.json \
@@ -95,6 +95,16 @@ drag-engines-report:
 	mkdir -p docs/drag-engines
 	cp data/drag-engines/compare/points.csv data/drag-engines/compare/agreement.csv \
 	  data/drag-engines/compare/mean_test.csv docs/drag-engines/
+
+# the point-load threshold and the layers' theta_a on the four engines
+point-load-engines-report:
+	$(PYTHON) -m granbench compare data/point-load-engines
+	mkdir -p docs/point-load-engines
+	cp data/point-load-engines/compare/points.csv data/point-load-engines/compare/mean_test.csv \
+	  data/point-load-engines/compare/theta_a.csv \
+	  data/point-load-engines/compare/theta_a_pairs.csv docs/point-load-engines/
+	$(PYTHON) -m granbench findings data/point-load-engines \
+	  --json docs/point-load-engines/findings.json > docs/point-load-engines/findings.txt
 
 drag-report:
 	$(PYTHON) -m granbench report data/drag --longer data/drag-long

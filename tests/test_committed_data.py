@@ -111,13 +111,14 @@ def test_exports_carry_the_quantity_the_outcome_and_the_layers(tmp_path):
     assert len(layers) == 20 and layers.theta_a_deg.between(15, 30).all()
 
 
-def test_committed_engine_comparison_rebuilds_its_tables():
-    """`make drag-engines-report`: the per-point means and the whole-grid offsets recomputed
-    from data/drag-engines equal docs/drag-engines/."""
+@pytest.mark.parametrize("study", ["drag-engines", "point-load-engines"])
+def test_committed_engine_comparison_rebuilds_its_tables(study):
+    """`make drag-engines-report` / `point-load-engines-report`: the per-point means and the
+    whole-grid offsets recomputed from data/<study> equal docs/<study>/."""
     from granbench.study.compare import compare_tables
 
-    c = compare_tables(Store(ROOT / "data" / "drag-engines"))
-    docs = ROOT / "docs" / "drag-engines"
+    c = compare_tables(Store(ROOT / "data" / study))
+    docs = ROOT / "docs" / study
     for table, csv in ((c.points, "points.csv"), (c.mean_test, "mean_test.csv")):
         committed = pd.read_csv(docs / csv)
         pd.testing.assert_frame_equal(table.reset_index(drop=True).drop(columns="agree"),
