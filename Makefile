@@ -132,11 +132,12 @@ verify:
 	$(PYTHON) -m granbench verify --json results/verify.json
 
 # Benchmarks (write bench/results/, then results/bench-report/index.html, not kept). `bench` is the
-# short set (about 15 min: reference DEM vs LIGGGHTS speed, wrapper overhead, contact-level
-# accuracy); `bench-all` adds what takes hours (stability, scene accuracy, scene wall times and
-# skips, the naive slider point).
+# short set (about 20 min: reference DEM vs LIGGGHTS speed and instructions under valgrind,
+# wrapper overhead, contact-level accuracy); `bench-all` adds what takes hours (stability,
+# scene accuracy, scene wall times and skips, the naive slider point).
 bench:
 	$(PYTHON) -m granbench.bench.reference_bench
+	$(PYTHON) -m granbench.bench.instructions
 	$(PYTHON) -m granbench bench overhead
 	$(PYTHON) -m granbench bench accuracy
 	$(PYTHON) -m granbench bench report

@@ -225,9 +225,10 @@ def _faults() -> list[str]:
 def _engines() -> list[str]:
     d, r = _json("bench/results/lammps-speed.json"), _json("bench/results/reference.json")
     again = _json("bench/results/reference-repeat.json")  # the same bench minutes later
+    ir = _json("bench/results/instructions.json")
     return [f"fused 3D step at {r['ratio_3d']:.2f}x LIGGGHTS wall/wall, {r['ratio_3d_cpu']:.3f}x "
             "CPU/CPU", f"{r['ratio_3d_generic']:.2f}x, {r['ratio_3d_cpu_generic']:.2f}x",
-            f"a repeat: {again['ratio_3d']:.2f}x",
+            f"a repeat: {again['ratio_3d']:.2f}x", f"{ir['ratio_fused']:.2f}x in instructions",
             f"at {d['ratio_to_liggghts']['lammps']:.2f}x LIGGGHTS' particle-steps per CPU-second "
             f"on the same {d['n_grains']}-grain pour"]
 

@@ -22,5 +22,5 @@ Modules, one job each:
   output      frames -> the contract's particle table; the scenes' grains/series tables
 
 Arrays are component-major, shape (dim, N): x[0] is contiguous, which keeps the per-contact
-gathers and np.bincount scatters fast. In 2D the angular velocity has one component (z).
+gathers and scatter-adds fast. In 2D the angular velocity has one component (z).
 """

@@ -14,7 +14,7 @@ contacts.contact_forces + walls.forces this
   * does the tangential part on scalars along tau = (-en1, en0) (in 2D every tangential
     vector is a multiple of tau; see forces), with the negated arms dn/2 - r;
   * writes every intermediate into a workspace allocated at rebuild (see _workspace);
-  * scatters forces and torques of both sides with two np.bincount calls.
+  * scatters forces and torques of both sides with two np.add.at calls into zeroed bins.
 Only the rounding of the last bits differs from the generic path (tests compare them).
 All candidates are evaluated, touching or not: a pair apart has dn = 0, hence zero stiffness
 and damping, and its history is reset (compressing to touching pairs costs more gathers than
@@ -125,6 +125,7 @@ class Fused2D:
         self.touch = np.empty(mt, bool)
         self.slipmask = np.empty(mt, bool)
         self.dist = np.empty((2, mw))
+        self.acc = np.empty(5 * (self.n + 1))  # bins of the scatter: 3 rows plus, 2 minus
 
     def forces(self, state: np.ndarray, dt: float, f: np.ndarray, t: np.ndarray,
                minimum_image=None) -> tuple[np.ndarray, float]:
@@ -135,10 +136,11 @@ class Fused2D:
         if self.mt == 0:
             return np.zeros(0), 0.0
         si, sj, d = self.si, self.sj, self.d
-        # one gather per side for x0 x1 v0 v1 w; mode="clip" lets take write straight into
-        # `out` (mode "raise" buffers it); the indices are valid anyway
-        state.take(self.i, axis=1, out=si, mode="clip")
-        state.take(self.j, axis=1, out=sj, mode="clip")
+        # one gather per side for x0 x1 v0 v1 w; a mode other than "raise" lets take write
+        # straight into `out` ("raise" buffers it), and "wrap" costs no per-element clipping
+        # (the indices are valid anyway)
+        state.take(self.i, axis=1, out=si, mode="wrap")
+        state.take(self.j, axis=1, out=sj, mode="wrap")
         sj[:, m:] = 0.0  # a wall is a resting body
         np.subtract(si[:4], sj[:4], out=d)  # w_i - w_j unused: no rolling
         sep, vr = d[:2], d[2:4]
@@ -244,9 +246,14 @@ class Fused2D:
         w[1] += t1
         mul(ncri, fts, out=w[2])
         mul(ncrj, fts, out=w[3])
-        # two scatters, + and - sides: cheaper than negating F into more weight rows
-        plus = np.bincount(self.idx_plus, w.reshape(-1), 3 * (n + 1)).reshape(3, n + 1)
-        minus = np.bincount(self.idx_minus, w[:2].reshape(-1), 2 * (n + 1)).reshape(2, n + 1)
+        # two scatters, + and - sides: cheaper than negating F into more weight rows. Weights
+        # summed in row order into zeroed bins, as np.bincount does (the same sums to the
+        # bit), with fewer passes over the indices
+        acc, n3 = self.acc, 3 * (n + 1)
+        acc.fill(0.0)
+        np.add.at(acc[:n3], self.idx_plus, w.reshape(-1))
+        np.add.at(acc[n3:], self.idx_minus, w[:2].reshape(-1))
+        plus, minus = acc[:n3].reshape(3, n + 1), acc[n3:].reshape(2, n + 1)
         f += plus[:2, :n]
         f -= minus[:, :n]
         t += plus[2:, :n]

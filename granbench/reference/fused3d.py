@@ -7,7 +7,7 @@ the step costs numpy calls, whole-array passes and temporaries, not arithmetic. 
 walls are pairs whose j side is a zero state, the per-contact constants (kn = An sqrt(dn),
 gamma = B dn^(1/4), mu, the rolling stiffness and cap) are set at each rebuild, every
 intermediate lives in a workspace allocated at rebuild, and forces and torques of both sides
-go out in two np.bincount calls. Specific to 3D:
+go out in two scatter-adds (np.add.at into zeroed bins). Specific to 3D:
   * cross products as two multiplications of (3, M) blocks: a vector is stored with its
     first two rows repeated, (a0 a1 a2 a0 a1), so (a1 a2 a0) and (a2 a0 a1) are views and
     a x b = A[1:4] B[2:5] - A[2:5] B[1:4], three calls instead of nine;
@@ -132,6 +132,7 @@ class Fused3D:
         self.x_near = None  # select the near list at the next evaluation
         self.synced = True
         self.flat = np.empty(48 * mt)
+        self.acc = np.empty(12 * (n + 1))  # bins of the scatter: 9 rows plus, 3 minus
         return self.shear_all[:, :m], self.roll_all[:, :m]
 
     # --- the near list ----------------------------------------------------------------------
@@ -225,9 +226,13 @@ class Fused3D:
         if self.k == 0:
             return self.i, self.j, np.zeros(0), 0.0
         self._kernel(state)
-        plus = np.bincount(self.idx_plus, self.si.reshape(-1), 9 * (self.n + 1))
-        minus = np.bincount(self.idx_minus, self.si[:3].reshape(-1), 3 * (self.n + 1))
-        plus, minus, n = plus.reshape(9, -1), minus.reshape(3, -1), self.n
+        # the scatter: weights summed in row order into zeroed bins, as np.bincount does
+        # (the same sums to the bit), with fewer passes over the indices
+        acc, n, n9 = self.acc, self.n, 9 * (self.n + 1)
+        acc.fill(0.0)
+        np.add.at(acc[:n9], self.idx_plus, self.si.reshape(-1))
+        np.add.at(acc[n9:], self.idx_minus, self.si[:3].reshape(-1))
+        plus, minus = acc[:n9].reshape(9, -1), acc[n9:].reshape(3, -1)
         f += plus[0:3, :n]
         f -= minus[:, :n]
         t += plus[3:6, :n]
@@ -241,9 +246,10 @@ class Fused3D:
         s_i. Every operation writes into the workspace (out=)."""
         m, mul, dt = self.kp, np.multiply, self.dt
         si, sj, e5, a5, tmp, t1 = self.si, self.sj, self.e5, self.a5, self.tmp, self.t1
-        # one gather per side for x v w; mode="clip" writes straight into `out`
-        state.take(self.i, axis=1, out=si, mode="clip")
-        state.take(self.j, axis=1, out=sj, mode="clip")
+        # one gather per side for x v w; with a mode other than "raise" take writes straight
+        # into `out`, and "wrap" costs no per-element clipping (every index is valid)
+        state.take(self.i, axis=1, out=si, mode="wrap")
+        state.take(self.j, axis=1, out=sj, mode="wrap")
         sj[:, m:] = 0.0  # a wall is a resting body
         np.subtract(si[:6], sj[:6], out=si[:6])
         sep, vr, wi, wj = si[0:3], si[3:6], si[6:9], sj[6:9]
