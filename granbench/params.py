@@ -27,8 +27,11 @@ def param(
     lo_open: bool = False,
     hi_open: bool = False,
     choices: tuple[str, ...] | None = None,
+    omit_default: bool = False,
 ) -> Any:
-    """A dataclass field with a range (lo..hi, open or closed ends) or choices."""
+    """A dataclass field with a range (lo..hi, open or closed ends) or choices.
+    omit_default: at its default the field is left out of run ids (id_fields), so that a
+    field added later keeps the ids of the runs made before it existed."""
     meta = {
         "doc": doc,
         "unit": unit,
@@ -37,8 +40,19 @@ def param(
         "lo_open": lo_open,
         "hi_open": hi_open,
         "choices": choices,
+        "omit_default": omit_default,
     }
     return dataclasses.field(default=default, metadata=meta)
+
+
+def id_fields(p: Any) -> dict[str, Any]:
+    """The parameter values a run id hashes: every field, except omit_default ones at
+    their default."""
+    out = dataclasses.asdict(p)
+    for f in dataclasses.fields(p):
+        if f.metadata.get("omit_default") and out[f.name] == f.default:
+            del out[f.name]
+    return out
 
 
 def allowed(f: dataclasses.Field) -> str:

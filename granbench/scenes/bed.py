@@ -17,6 +17,7 @@ from typing import Any
 import pandas as pd
 
 from granbench import contact, contract
+from granbench.engines import ENGINES, get_engine
 from granbench.engines.base import Engine
 from granbench.errors import InputError
 from granbench.params import param
@@ -55,6 +56,12 @@ class BedParams(GrainParams):
                                  lo=0.0, hi=10.0)
     mobile_depth_d: float = param(0.0, "freeze grains deeper than this below the surface, in d "
                                   "(0 = only the rough base is frozen)", lo=0.0, hi=200.0)
+    # Paired beds: with one engine pouring for all, packing k is the same bed on every engine
+    # and a comparison of engines differs by the engine alone (each engine's own pour gave
+    # theta_a up to 8.6 deg apart on one packing number). The bed reaches the other engines
+    # as the grains table, without contact history, exactly as a cached bed reaches its own.
+    bed_engine: str = param("own", "engine that pours and settles the bed (own = the run's "
+                            "engine)", choices=("own", *ENGINES), omit_default=True)
 
     @property
     def lx(self) -> float:
@@ -173,7 +180,8 @@ def _make_bed(engine: Engine, p: BedParams, outdir: Path, timeout_s: float, npro
     return SceneResult("bed", run, measure_bed(p, bed), {"bed": bed, **tables})
 
 
-BED_FIELDS = tuple(f.name for f in dataclasses.fields(BedParams))
+# the fields that shape a bed (its cache key); bed_engine picks who makes it instead
+BED_FIELDS = tuple(f.name for f in dataclasses.fields(BedParams) if f.name != "bed_engine")
 STAGE = Stage("bed", "bed", BED_FIELDS, _make_bed, measure_bed)
 
 
@@ -188,9 +196,11 @@ def bed_key(p: BedParams, engine: str, version: str) -> str:
 
 def prepare_bed(engine: Engine, p: BedParams, outdir: Path, timeout_s: float,
                 nprocs: int = 1) -> SceneResult:
-    """The prepared bed of p's bed fields (made, or reused from the cache). `nprocs`:
-    processes (LIGGGHTS MPI ranks) or threads (YADE) per engine run."""
-    return prepare(STAGE, engine, bed_only(p), outdir, timeout_s, nprocs)
+    """The prepared bed of p's bed fields (made, or reused from the cache), poured by
+    p.bed_engine (own: `engine`). `nprocs`: processes (LIGGGHTS MPI ranks) or threads
+    (YADE) per engine run."""
+    pour = engine if p.bed_engine in ("own", engine.name) else get_engine(p.bed_engine)
+    return prepare(STAGE, pour, bed_only(p), outdir, timeout_s, nprocs)
 
 
 def bed_for(engine: Engine, p: BedParams, outdir: Path, timeout_s: float, nprocs: int,

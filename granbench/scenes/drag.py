@@ -292,6 +292,7 @@ def run_drag(engine: Engine, p: DragParams, outdir: Path, timeout_s: float = 360
     series = drag_series(tables)
     summary = drag_outcome(series, p, surface)
     summary["bed_reused"] = prepared.summary["reused"]
+    summary["bed_engine"] = prepared.run.engine  # who poured it (paired beds: not the run's)
     return SceneResult("drag", run, summary, {"series": series})
 
 

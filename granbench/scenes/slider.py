@@ -333,6 +333,7 @@ def run_slider(engine: Engine, p: SliderParams, outdir: Path, timeout_s: float =
         return SceneResult("slider", run)
     summary = slider_outcome(tables["series"], p, surface)
     summary["bed_reused"] = prepared.summary["reused"]
+    summary["bed_engine"] = prepared.run.engine  # who poured it (paired beds: not the run's)
     return SceneResult("slider", run, summary, {"series": tables["series"]})
 
 

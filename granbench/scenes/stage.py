@@ -36,14 +36,24 @@ def cache_dir() -> Path:
     return Path(root)
 
 
-def publish_csv(table: pd.DataFrame, path: Path) -> None:
+def publish_csv(table: pd.DataFrame, path: Path) -> bool:
     """Write a prepared bed or layer atomically: a half-written one never looks prepared. The
     temporary file has a name of its own per process and thread, so that two workers preparing
-    the same bed at once never share it."""
+    the same bed at once never share it. The first to publish wins: False when `path` was
+    there already (then the caller takes that one, so that every run of a packing starts from
+    one bed even when two workers, or two engines on a paired bed, made it at once)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".tmp{os.getpid()}-{threading.get_ident()}")
     table.to_csv(tmp, index=False)
-    tmp.replace(path)
+    try:
+        os.link(tmp, path)  # fails when path exists: no overwrite
+    except FileExistsError:
+        return False
+    except OSError:  # a file system without hard links: the last to publish wins
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return True
 
 
 # render alone: validated parameters -> (deck context, input tables)
@@ -108,6 +118,9 @@ def prepare(stage: Stage, engine: Engine, p: Any, outdir: Path, timeout_s: float
                            {"bed": state})
     made = stage.make(engine, p, outdir, timeout_s, nprocs)
     if made.run.ok:
-        publish_csv(made.tables["bed"], path)
         made.summary["reused"] = False
+        if not publish_csv(made.tables["bed"], path):  # another run made it first: take it
+            state = pd.read_csv(path)
+            made = SceneResult(stage.name, made.run, {**stage.measure(p, state),
+                                                      "reused": False}, {"bed": state})
     return made

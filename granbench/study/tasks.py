@@ -20,7 +20,7 @@ from typing import Any
 from granbench import catalog, procs
 from granbench.engines import get_engine
 from granbench.errors import GranbenchError, InputError
-from granbench.params import with_overrides
+from granbench.params import id_fields, with_overrides
 from granbench.scenes.run import run_scene
 from granbench.study.pools import Pool, engine_versions
 from granbench.study.spec import Study, tilt_kind, tilt_types
@@ -50,7 +50,7 @@ def tilt_task(study: Study, engine: str, seed: int, version: str) -> Task:
                                              "seed": seed})
     p = with_overrides(tilt_type(**_base_fields(probe, base)), study.tilt)
     return Task(kind, engine, version, seed, {}, p,
-                run_id(kind, engine, version, dataclasses.asdict(p)))
+                run_id(kind, engine, version, id_fields(p)))
 
 
 def scene_tasks(study: Study, engine: str, seed: int, theta_a: float | None, version: str
@@ -80,7 +80,7 @@ def point_task(study: Study, engine: str, seed: int, theta_a: float | None, vers
                 "engine_version": version, "summary": {}, "log_tail": "", "wall_s": 0.0,
                 "host": socket.gethostname()}
     return Task(study.scene, engine, version, seed, point, p,
-                run_id(study.scene, engine, version, dataclasses.asdict(p)))
+                run_id(study.scene, engine, version, id_fields(p)))
 
 
 @functools.cache
