@@ -70,6 +70,33 @@ def test_a_maker_that_lost_the_race_takes_the_published_bed(tmp_path, monkeypatc
     assert got.summary == {"n": 2, "reused": False}
 
 
+def test_the_bed_engine_pours_and_keys_the_bed(tmp_path, monkeypatch):
+    """prepare_bed on YADE with bed_engine = reference: the reference pours (its engine makes
+    the bed, the cache key is the reference's), and a second engine's run reuses that file."""
+    from granbench.scenes import bed as bed_mod
+
+    monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))
+    asked: list[str] = []
+
+    def make(eng, params, outdir, timeout_s, nprocs):
+        asked.append(eng.name)
+        run = RunResult(eng.name, "v", "bed", RunStatus.OK, "made", str(outdir))
+        return SceneResult("bed", run, {}, {"bed": pd.DataFrame({"z": [1.0]})})
+
+    monkeypatch.setattr(bed_mod, "STAGE", dataclasses.replace(
+        bed_mod.STAGE, make=make, measure=lambda _p, b: {"n": len(b)}))
+    p = TiltParams(seed=2, bed_engine="reference")
+    first = bed_mod.prepare_bed(yade.ENGINE, p, tmp_path / "a", 10.0)
+    again = bed_mod.prepare_bed(liggghts.ENGINE, p, tmp_path / "b", 10.0)
+    assert asked == ["reference"]  # poured once, by the reference
+    assert first.run.engine == "reference" and not first.summary["reused"]
+    assert again.run.engine == "reference" and again.summary["reused"]
+    key = bed_mod.STAGE.key(bed_mod.bed_only(p), "reference", reference.ENGINE.find().version)
+    assert (tmp_path / "cache" / "beds" / f"{key}.csv").exists()
+    own = bed_mod.prepare_bed(reference.ENGINE, TiltParams(seed=2), tmp_path / "c", 10.0)
+    assert own.summary["reused"]  # own on the reference: the very same bed and key
+
+
 ENGINES = {"liggghts": liggghts.ENGINE, "reference": reference.ENGINE, "yade": yade.ENGINE}
 
 
@@ -88,7 +115,7 @@ def test_three_engines_tilt_one_bed_poured_by_liggghts(tmp_path, monkeypatch):
         out[name] = r.summary
     print("\npaired tilt:", {k: round(s["theta_a_deg"], 2) for k, s in out.items()})
     # one pour, by LIGGGHTS, reused by the two others
-    assert [p.name for p in (tmp_path / "cache" / "beds").iterdir()].__len__() == 1
+    assert len(list((tmp_path / "cache" / "beds").glob("*.csv"))) == 1
     assert {s["bed_engine"] for s in out.values()} == {"liggghts"}
     assert [s["bed_reused"] for s in out.values()] == [False, True, True]
     # the same bed: the same grains, hence the same measured packing fraction to the bit

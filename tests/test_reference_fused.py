@@ -126,3 +126,25 @@ def test_history_survives_rebuilds_2d():
     sa, sb = snapshot(a), snapshot(b)
     for k in ("x", "v", "w"):
         close(sa[k], sb[k], 1e-12)
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_scatter_adds_equal_bincount_to_the_bit(periodic):
+    """As in 3D (tests/test_reference_fused3d.py): np.add.at into zeroed bins gives what
+    np.bincount of the same weights gives, bit for bit, twice in a row."""
+    sim = bed("hertz", periodic, fused=True)
+    sim.run(40, 0, 1000)
+    fz = sim.fused
+    n, n1 = fz.n, fz.n + 1
+    image = sim.nl.minimum_image if periodic else None
+    for _ in range(2):
+        f, t = np.zeros((2, n)), np.zeros((1, n))
+        fz.forces(sim.state, sim.dt, f, t, image)
+        assert fz.mt > fz.m > 0  # pairs and wall rows
+        plus = np.bincount(fz.idx_plus, fz.w.reshape(-1), 3 * n1).reshape(3, n1)
+        minus = np.bincount(fz.idx_minus, fz.w[:2].reshape(-1), 2 * n1).reshape(2, n1)
+        f_ref, t_ref = np.zeros((2, n)), np.zeros((1, n))
+        f_ref += plus[:2, :n]
+        f_ref -= minus[:, :n]
+        t_ref += plus[2:, :n]
+        assert np.array_equal(f, f_ref) and np.array_equal(t, t_ref)

@@ -171,3 +171,26 @@ def test_few_pairs_take_the_scalar_path():
     assert isinstance(sim4.fused, fused3d.Fused3D) and not sim4.fused.live
     sim4.run(10, 0, 5)
     assert sim4.n_contacts() == 0
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_scatter_adds_equal_bincount_to_the_bit(periodic):
+    """The scatter (np.add.at into zeroed bins, walls' j side into the dump bin) gives the
+    forces and torques np.bincount of the same weights gives, bit for bit: the same sums in
+    the same order. A wrong bin, a missed wall row or bins not zeroed between steps differ."""
+    sim = pile(periodic=periodic)
+    sim.run(40, 0, 1000)
+    fz = sim.fused
+    n, n1 = fz.n, fz.n + 1
+    for _ in range(2):  # twice: the bins of the first call must not leak into the second
+        f, t = np.zeros((3, n)), np.zeros((3, n))
+        fz.forces(sim.state, f, t)
+        assert fz.k > fz.kp > 0  # pairs and wall rows were scattered
+        plus = np.bincount(fz.idx_plus, fz.si.reshape(-1), 9 * n1).reshape(9, -1)
+        minus = np.bincount(fz.idx_minus, fz.si[:3].reshape(-1), 3 * n1).reshape(3, -1)
+        f_ref, t_ref = np.zeros((3, n)), np.zeros((3, n))
+        f_ref += plus[0:3, :n]
+        f_ref -= minus[:, :n]
+        t_ref += plus[3:6, :n]
+        t_ref += plus[6:9, :n]
+        assert np.array_equal(f, f_ref) and np.array_equal(t, t_ref)

@@ -50,6 +50,8 @@ def write(tmp_path: Path, text: str) -> Path:
     (("scene = \"slider\"", "scene = \"lunch\""), "s.toml: study.scene: 'lunch' is not"),
     (("delta_theta_deg = [3.0]\np_star = [0.2, 5.0]", ""), "s.toml: grid: empty grid"),
     (("young_pa = 5.0e6", "yung_pa = 5.0e6"), "s.toml: fixed.yung_pa: not a slider parameter"),
+    (("p_star = [0.2, 5.0]", 'p_star = [0.2, 5.0]\nbed_engine = ["own", "liggghts"]'),
+     "s.toml: grid.bed_engine: set it in [fixed]: one engine pours every packing"),
     (("young_pa = 5.0e6", 'young_pa = 5.0e6\nbed_engine = "abaqus"'),
      "s.toml: bed_engine: 'abaqus' is not allowed; one of own, liggghts"),
     (("delta_theta_deg = [3.0]", "delta_theta_deg = [30.0]"), "s.toml: delta_theta_deg: theta"),

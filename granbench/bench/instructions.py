@@ -11,7 +11,7 @@ imports and reading the bed cancel. valgrind's virtual CPU has AVX2 and no AVX-5
 numpy takes its AVX2 loops here whatever the host has (recorded per run).
 
 What it does not measure: time per instruction. The fused path executes 1.4x fewer
-instructions than the generic one but runs 1.8-2.3x faster (fewer temporaries, less memory
+instructions than the generic one but runs 1.5-2.3x faster (fewer temporaries, less memory
 traffic), so an instruction ratio is not a speed ratio; it is the host-independent part.
 
     python -m granbench.bench.instructions [--n 2500] [--quick] [--out FILE]
@@ -74,7 +74,10 @@ def child(bed_file: str, settle: int, steps: int, path: str) -> None:
     sim.run(settle, 0, 1000)
     builds = sim.nl.builds
     out = sim.run(steps, 0, 1000)
-    from numpy._core._multiarray_umath import __cpu_features__ as feats
+    try:  # where numpy keeps its runtime CPU features (numpy 2, else 1.x)
+        from numpy._core._multiarray_umath import __cpu_features__ as feats
+    except ImportError:
+        from numpy.core._multiarray_umath import __cpu_features__ as feats
     print(json.dumps({"status": out.status, "contacts": sim.n_contacts(),
                       "builds": sim.nl.builds - builds,
                       "numpy_avx512f": bool(feats.get("AVX512F")),

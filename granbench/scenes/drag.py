@@ -293,6 +293,7 @@ def run_drag(engine: Engine, p: DragParams, outdir: Path, timeout_s: float = 360
     summary = drag_outcome(series, p, surface)
     summary["bed_reused"] = prepared.summary["reused"]
     summary["bed_engine"] = prepared.run.engine  # who poured it (paired beds: not the run's)
+    summary["bed_engine_version"] = prepared.run.engine_version
     return SceneResult("drag", run, summary, {"series": series})
 
 

@@ -334,6 +334,7 @@ def run_slider(engine: Engine, p: SliderParams, outdir: Path, timeout_s: float =
     summary = slider_outcome(tables["series"], p, surface)
     summary["bed_reused"] = prepared.summary["reused"]
     summary["bed_engine"] = prepared.run.engine  # who poured it (paired beds: not the run's)
+    summary["bed_engine_version"] = prepared.run.engine_version
     return SceneResult("slider", run, summary, {"series": tables["series"]})
 
 

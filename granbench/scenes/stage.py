@@ -8,11 +8,13 @@ slider, drag; point-tilt, point-load) starts from it without pouring again.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,19 +43,34 @@ def publish_csv(table: pd.DataFrame, path: Path) -> bool:
     temporary file has a name of its own per process and thread, so that two workers preparing
     the same bed at once never share it. The first to publish wins: False when `path` was
     there already (then the caller takes that one, so that every run of a packing starts from
-    one bed even when two workers, or two engines on a paired bed, made it at once)."""
+    one bed). On a file system without hard links the last to publish wins instead."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".tmp{os.getpid()}-{threading.get_ident()}")
-    table.to_csv(tmp, index=False)
     try:
-        os.link(tmp, path)  # fails when path exists: no overwrite
-    except FileExistsError:
-        return False
-    except OSError:  # a file system without hard links: the last to publish wins
-        tmp.replace(path)
+        table.to_csv(tmp, index=False)
+        try:
+            os.link(tmp, path)  # fails when path exists: no overwrite
+        except FileExistsError:
+            return False
+        except OSError:  # no hard links here
+            tmp.replace(path)
     finally:
         tmp.unlink(missing_ok=True)
     return True
+
+
+@contextlib.contextmanager
+def _made_once(path: Path) -> Iterator[None]:
+    """Hold the lock of one cache key while its state is made: a second run of the same
+    packing (another worker, or another engine on a paired bed) waits and reuses it instead of
+    making it again. Between hosts without shared locks, publish_csv still keeps one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_suffix(".lock"), "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 # render alone: validated parameters -> (deck context, input tables)
@@ -103,24 +120,39 @@ class Stage:
         return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
+def _reused(stage: Stage, engine: Engine, version: str, p: Any, path: Path
+            ) -> SceneResult | None:
+    if not path.exists():
+        return None
+    state = pd.read_csv(path)
+    run = RunResult(engine.name, version, stage.name, RunStatus.OK,
+                    f"reused prepared {stage.what}", str(path))
+    return SceneResult(stage.name, run, {**stage.measure(p, state), "reused": True},
+                       {"bed": state})
+
+
 def prepare(stage: Stage, engine: Engine, p: Any, outdir: Path, timeout_s: float,
             nprocs: int = 1) -> SceneResult:
     """The stage's state for p on `engine`: from the cache, else made and published (only
     when the engine is found and the run is ok)."""
     found = engine.find()
-    version = found.version if found else ""
+    if not found:  # the make run fails and says so
+        return stage.make(engine, p, outdir, timeout_s, nprocs)
+    version = found.version
     path = cache_dir() / "beds" / f"{stage.prefix}{stage.key(p, engine.name, version)}.csv"
-    if found and path.exists():
-        state = pd.read_csv(path)
-        run = RunResult(engine.name, version, stage.name, RunStatus.OK,
-                        f"reused prepared {stage.what}", str(path))
-        return SceneResult(stage.name, run, {**stage.measure(p, state), "reused": True},
-                           {"bed": state})
-    made = stage.make(engine, p, outdir, timeout_s, nprocs)
-    if made.run.ok:
-        made.summary["reused"] = False
-        if not publish_csv(made.tables["bed"], path):  # another run made it first: take it
-            state = pd.read_csv(path)
-            made = SceneResult(stage.name, made.run, {**stage.measure(p, state),
-                                                      "reused": False}, {"bed": state})
+    reused = _reused(stage, engine, version, p, path)
+    if reused is not None:
+        return reused
+    with _made_once(path):
+        reused = _reused(stage, engine, version, p, path)  # made while this run waited
+        if reused is not None:
+            return reused
+        made = stage.make(engine, p, outdir, timeout_s, nprocs)
+        if made.run.ok:
+            made.summary["reused"] = False
+            if not publish_csv(made.tables["bed"], path):  # made elsewhere first: take it
+                state = pd.read_csv(path)
+                made = SceneResult(stage.name, made.run, {**stage.measure(p, state),
+                                                          "reused": False},
+                                   {**made.tables, "bed": state})
     return made

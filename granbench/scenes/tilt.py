@@ -108,6 +108,7 @@ def run_tilt(engine: Engine, p: TiltParams, outdir: Path, timeout_s: float = 360
     series = tables["series"]
     summary = {"theta_a_deg": avalanche_angle(series, ctx["avalanche_disp"]),
                "bed_reused": prepared.summary["reused"], "bed_engine": prepared.run.engine,
+               "bed_engine_version": prepared.run.engine_version,
                "packing_fraction": prepared.summary["packing_fraction"],
                "n_grains": prepared.summary.get("n_grains")}
     return SceneResult("tilt", run, summary, {"series": series})

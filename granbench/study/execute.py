@@ -207,6 +207,9 @@ def _study(study: Study, store: Store, workers: int | None, retry_failed: bool,
         workers = max(1, (os.cpu_count() or 1) // study.nprocs)
     with make_pool(scheduler, workers, slurm) as pool, store.lock(), store.repairing():
         versions = pool.versions(engines, log)
+        pours = study.fixed.get("bed_engine", "own")
+        if pours not in ("own", *engines):  # paired beds: the pouring engine must be there too
+            pool.versions([pours], log)
         store.reconcile_index()  # after a kill -9 the index may lack the last line
         store.write_text("study.json", json.dumps(study.as_json(), indent=1))
         log(f"study {study.name}: scene {study.scene} on "

@@ -321,6 +321,9 @@ def load(path: Path, engine: str | None = None, out: str | None = None,
                            "see `granbench params " + scene + "`")
     if not grid:
         raise _err(path, "grid", "empty grid: give at least one parameter with a list of values")
+    if "bed_engine" in grid:  # one engine pours a study's packings: who pours is no variable
+        raise _err(path, "grid.bed_engine", "set it in [fixed]: one engine pours every "
+                   "packing of a study (make one study per pouring engine)")
     if theta_a == "tilt":  # one tilt per packing, on the first point's bed
         swept = sorted(set(grid) & bed_names)
         if swept:
