@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade lammps
 
-.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report fig3a-long-report sinkage-report drag-engines-report point-load-engines-report drag-report point-load-report agreement-report compare-report compare clean
+.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report fig3a-long-report sinkage-report drag-engines-report point-load-engines-report drag-report point-load-report agreement-report compare-report compare-paired-report compare clean
 
 setup: engines install
 
@@ -41,11 +41,12 @@ paper:
 
 # The committed studies' figures, tables and findings, rebuilt from data/ without an engine.
 paper-report: fig3a-report fig3a-travel-report fig3a-long-report drag-report point-load-report \
-  drag-engines-report point-load-engines-report compare-report sinkage-report agreement-report
+  drag-engines-report point-load-engines-report compare-report compare-paired-report \
+  sinkage-report agreement-report
 
 # the engines' agreement table from the comparison studies committed so far
-AGREEMENT_DIRS = $(dir $(wildcard data/compare/study.json data/point-load-engines/study.json \
-  data/drag-engines/study.json))
+AGREEMENT_DIRS = $(dir $(wildcard data/compare/study.json data/compare-paired/study.json \
+  data/point-load-engines/study.json data/drag-engines/study.json))
 agreement-report:
 	$(PYTHON) -m granbench agreement $(AGREEMENT_DIRS) --wide --csv docs/agreement.csv \
 	  > docs/agreement.md
@@ -88,6 +89,15 @@ compare-report:
 	cp data/compare/compare/points.csv data/compare/compare/grid_test.csv \
 	  data/compare/compare/theta_a.csv data/compare/compare/theta_a_pairs.csv \
 	  data/compare/compare/timing.csv data/compare/compare/compare.png docs/compare/
+
+# the same slider grid on paired beds (LIGGGHTS pours every packing for the three engines)
+compare-paired-report:
+	$(PYTHON) -m granbench compare data/compare-paired
+	mkdir -p docs/compare-paired
+	cp data/compare-paired/compare/points.csv data/compare-paired/compare/grid_test.csv \
+	  data/compare-paired/compare/theta_a.csv data/compare-paired/compare/theta_a_pairs.csv \
+	  data/compare-paired/compare/timing.csv data/compare-paired/compare/compare.png \
+	  docs/compare-paired/
 
 # mu(P*) on the three engines
 drag-engines-report:

@@ -134,13 +134,18 @@ def test_committed_comparisons_rebuild_the_agreement_table():
     from granbench.study.agreement_table import agreement_table
     from granbench.study.compare import compare_tables
 
-    roots = [ROOT / "data" / d for d in ("compare", "point-load-engines", "drag-engines")
+    roots = [ROOT / "data" / d for d in ("compare", "compare-paired", "point-load-engines",
+                                         "drag-engines")
              if (ROOT / "data" / d / "study.json").exists()]
     committed = pd.read_csv(ROOT / "docs" / "agreement.csv")
     committed["unit"] = committed.unit.fillna("")  # an empty unit reads back as NaN
     pd.testing.assert_frame_equal(agreement_table(roots).reset_index(drop=True),
                                   committed, check_dtype=False)
-    c = compare_tables(Store(ROOT / "data" / "compare"), n_sim=20)
-    points = pd.read_csv(ROOT / "docs" / "compare" / "points.csv")
-    pd.testing.assert_frame_equal(c.points.drop(columns="agree").reset_index(drop=True),
-                                  points.drop(columns="agree"), check_dtype=False)
+    for study in ("compare", "compare-paired"):
+        c = compare_tables(Store(ROOT / "data" / study), n_sim=20)
+        points = pd.read_csv(ROOT / "docs" / study / "points.csv")
+        pd.testing.assert_frame_equal(c.points.drop(columns="agree").reset_index(drop=True),
+                                      points.drop(columns="agree"), check_dtype=False)
+        pairs = pd.read_csv(ROOT / "docs" / study / "theta_a_pairs.csv")
+        pd.testing.assert_frame_equal(c.theta_pairs.reset_index(drop=True), pairs,
+                                      check_dtype=False)

@@ -60,12 +60,17 @@ def _agreement() -> list[str]:
     """The engines' agreement table verbatim (`make agreement-report`) and the slider grid's
     whole-grid test."""
     g = pd.read_csv(ROOT / "docs/compare/grid_test.csv")
-    t = pd.read_csv(ROOT / "docs/compare/timing.csv")
-    every = t[t.kind == "all"]
+    own = pd.read_csv(ROOT / "docs/compare/theta_a_pairs.csv").iloc[0]  # liggghts - reference
+    paired = pd.read_csv(ROOT / "docs/compare-paired/theta_a_pairs.csv").iloc[0]
+    assert (own.engine_a, own.engine_b) == (paired.engine_a, paired.engine_b) == (
+        "liggghts", "reference")
     return ([line for line in (ROOT / "docs/agreement.md").read_text().splitlines()]
             + [f"likelihood-ratio p {g.lr_p.iloc[0]:.2g}",
                f"detects a {g.detectable_shift_deg.iloc[0]:.2f} deg shift at 80 %",
-               f"{every.runs.sum()} runs, {every.total_wall_s.sum() / 3600:.1f}"])
+               f"{own.pairs} packings, each engine pouring its own beds",
+               f"LIGGGHTS pours each of {paired.pairs} packings for all three",
+               f"[{paired.diff_lo:.3g}, {paired.diff_hi:.3g}] deg from {paired.pairs} packings "
+               f"against [{own.diff_lo:.3g}, {own.diff_hi:.3g}] from {own.pairs}"])
 
 
 def _drag() -> list[str]:
