@@ -97,6 +97,28 @@ def test_the_bed_engine_pours_and_keys_the_bed(tmp_path, monkeypatch):
     assert own.summary["reused"]  # own on the reference: the very same bed and key
 
 
+def test_the_bed_engine_pours_the_2d_layer(tmp_path, monkeypatch):
+    """The same for the point-load scenes' 2D layer (point-tilt and point-load share it)."""
+    from granbench.scenes import point_load
+
+    monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))
+    asked: list[str] = []
+
+    def make(eng, params, outdir, timeout_s, nprocs):
+        asked.append(eng.name)
+        run = RunResult(eng.name, "v", "point_bed", RunStatus.OK, "made", str(outdir))
+        return SceneResult("point_bed", run, {}, {"bed": pd.DataFrame({"y": [1.0]})})
+
+    monkeypatch.setattr(point_load, "STAGE", dataclasses.replace(point_load.STAGE, make=make))
+    p = catalog.params_for("point-load", {"seed": 1, "bed_engine": "reference"})
+    first = point_load.prepare_layer(yade.ENGINE, p, tmp_path / "a", 10.0)
+    tilt = catalog.params_for("point-tilt", {"seed": 1, "bed_engine": "reference"})
+    again = point_load.prepare_layer(liggghts.ENGINE, tilt, tmp_path / "b", 10.0)
+    assert asked == ["reference"] and first.run.engine == again.run.engine == "reference"
+    assert again.summary["reused"]
+    assert "bed_engine" not in id_fields(catalog.params_for("point-load", {"seed": 1}))
+
+
 ENGINES = {"liggghts": liggghts.ENGINE, "reference": reference.ENGINE, "yade": yade.ENGINE}
 
 

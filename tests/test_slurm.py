@@ -89,9 +89,12 @@ def test_slurm_jobs_give_the_local_pool_records(tmp_path, slurm):
     a = {r["id"]: r for r in Store(tmp_path / "local").records()}
     b = {r["id"]: r for r in Store(tmp_path / "slurm").records()}
     assert sorted(a) == sorted(b) and len(a) == 2
+    # one pour for the packing both runs share: the second run waits for it and reuses it
+    assert sorted(r["summary"]["bed_reused"] for r in a.values()) == [False, True]
     for rid in a:  # the reference DEM is deterministic: same physics to the last digit
         sa, sb = dict(a[rid]["summary"]), dict(b[rid]["summary"])
-        assert sa.pop("bed_reused") is False and sb.pop("bed_reused") is True  # cache shared
+        sa.pop("bed_reused")
+        assert sb.pop("bed_reused") is True  # the cache is shared with the Slurm jobs
         assert sa == sb, rid
         assert {k: v for k, v in a[rid].items() if k not in VOLATILE | {"summary"}} == \
             {k: v for k, v in b[rid].items() if k not in VOLATILE | {"summary"}}, rid
