@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 ENGINE_PACKAGES = liggghts yade lammps
 
-.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report fig3a-long-report sinkage-report drag-engines-report point-load-engines-report drag-report point-load-report agreement-report compare-report compare-paired-report compare clean
+.PHONY: setup engines install test unit verify lint bench bench-all demo paper paper-report fig3a-report fig3a-travel-report fig3a-long-report sinkage-report drag-engines-report point-load-engines-report point-load-engines-paired-report drag-report point-load-report agreement-report compare-report compare-paired-report compare clean
 
 setup: engines install
 
@@ -41,12 +41,14 @@ paper:
 
 # The committed studies' figures, tables and findings, rebuilt from data/ without an engine.
 paper-report: fig3a-report fig3a-travel-report fig3a-long-report drag-report point-load-report \
-  drag-engines-report point-load-engines-report compare-report compare-paired-report \
+  drag-engines-report point-load-engines-report point-load-engines-paired-report \
+  compare-report compare-paired-report \
   sinkage-report agreement-report
 
 # the engines' agreement table from the comparison studies committed so far
 AGREEMENT_DIRS = $(dir $(wildcard data/compare/study.json data/compare-paired/study.json \
-  data/point-load-engines/study.json data/drag-engines/study.json))
+  data/point-load-engines/study.json data/point-load-engines-paired/study.json \
+  data/drag-engines/study.json))
 agreement-report:
 	$(PYTHON) -m granbench agreement $(AGREEMENT_DIRS) --wide --csv docs/agreement.csv \
 	  > docs/agreement.md
@@ -115,6 +117,18 @@ point-load-engines-report:
 	  data/point-load-engines/compare/theta_a_pairs.csv docs/point-load-engines/
 	$(PYTHON) -m granbench findings data/point-load-engines \
 	  --json docs/point-load-engines/findings.json > docs/point-load-engines/findings.txt
+
+# the same on paired layers (LIGGGHTS pours each layer for the four engines)
+point-load-engines-paired-report:
+	$(PYTHON) -m granbench compare data/point-load-engines-paired
+	mkdir -p docs/point-load-engines-paired
+	cp data/point-load-engines-paired/compare/points.csv \
+	  data/point-load-engines-paired/compare/mean_test.csv \
+	  data/point-load-engines-paired/compare/theta_a.csv \
+	  data/point-load-engines-paired/compare/theta_a_pairs.csv docs/point-load-engines-paired/
+	$(PYTHON) -m granbench findings data/point-load-engines-paired \
+	  --json docs/point-load-engines-paired/findings.json \
+	  > docs/point-load-engines-paired/findings.txt
 
 drag-report:
 	$(PYTHON) -m granbench report data/drag --longer data/drag-long

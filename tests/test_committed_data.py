@@ -111,7 +111,8 @@ def test_exports_carry_the_quantity_the_outcome_and_the_layers(tmp_path):
     assert len(layers) == 20 and layers.theta_a_deg.between(15, 30).all()
 
 
-@pytest.mark.parametrize("study", ["drag-engines", "point-load-engines"])
+@pytest.mark.parametrize("study", ["drag-engines", "point-load-engines",
+                                   "point-load-engines-paired"])
 def test_committed_engine_comparison_rebuilds_its_tables(study):
     """`make drag-engines-report` / `point-load-engines-report`: the per-point means and the
     whole-grid offsets recomputed from data/<study> equal docs/<study>/."""
@@ -135,7 +136,7 @@ def test_committed_comparisons_rebuild_the_agreement_table():
     from granbench.study.compare import compare_tables
 
     roots = [ROOT / "data" / d for d in ("compare", "compare-paired", "point-load-engines",
-                                         "drag-engines")
+                                         "point-load-engines-paired", "drag-engines")
              if (ROOT / "data" / d / "study.json").exists()]
     committed = pd.read_csv(ROOT / "docs" / "agreement.csv")
     committed["unit"] = committed.unit.fillna("")  # an empty unit reads back as NaN

@@ -233,3 +233,38 @@ def test_a_drag_comparison_carries_the_whole_grid_mean_test(tmp_path):
     assert c.mean_test.iloc[0].offset_lo < 0 < c.mean_test.iloc[0].offset_hi
     page = write_compare(tmp_path / "s", c).read_text()
     assert "engine offset (OLS)" in page and (tmp_path / "s" / "compare" / "mean_test.csv").exists()
+
+
+def _paired_runs(offset: float, rng, packings: int = 6, bed_sd: float = 0.05) -> pd.DataFrame:
+    """Drag-like runs whose packings differ much more than the engines (bed_sd against run
+    noise 0.01): every engine on the same bed of packing s."""
+    bed = rng.normal(0, bed_sd, packings)
+    rows = []
+    for engine, shift in (("reference", 0.0), ("yade", offset)):
+        for s in range(packings):
+            for p, mu in ((0.1, 0.40), (0.6, 0.36), (3.0, 0.42)):
+                rows.append({"engine": engine, "seed": s, "p_star": p, "bed_engine": "liggghts",
+                             "mu": mu + shift + bed[s] + rng.normal(0, 0.01)})
+    return pd.DataFrame(rows)
+
+
+def test_paired_beds_take_the_packing_out_of_the_offsets_interval():
+    """On shared beds a level per packing removes the bed spread: the offset's interval
+    narrows several-fold and still holds the truth; the test holds its level without an
+    offset. Beds an engine poured for itself are not paired."""
+    from granbench.study.mean_agreement import mean_grid_test, paired_beds
+
+    rng = np.random.default_rng(8)
+    runs = _paired_runs(0.02, rng)
+    assert paired_beds(runs)
+    assert not paired_beds(runs.assign(bed_engine=runs.engine))  # each its own pour
+    assert not paired_beds(runs.drop(columns="bed_engine"))  # records before bed_engine
+    plain = mean_grid_test(runs, ["p_star"], "mu").iloc[0]
+    pair = mean_grid_test(runs, ["p_star"], "mu", paired=True).iloc[0]
+    assert pair.packing_term and "packing_term" not in plain
+    assert pair.offset_lo < 0.02 < pair.offset_hi and pair.f_p < 0.01  # found
+    assert plain.f_p > 0.01  # lost in the bed spread without the packing term
+    assert (pair.offset_hi - pair.offset_lo) < (plain.offset_hi - plain.offset_lo) / 3
+    rejected = sum(not mean_grid_test(_paired_runs(0.0, rng), ["p_star"], "mu",
+                                      paired=True).iloc[0].agree for _ in range(200))
+    assert 2 <= rejected <= 20  # about alpha = 0.05 of 200

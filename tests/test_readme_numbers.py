@@ -61,16 +61,14 @@ def _agreement() -> list[str]:
     whole-grid test."""
     g = pd.read_csv(ROOT / "docs/compare/grid_test.csv")
     own = pd.read_csv(ROOT / "docs/compare/theta_a_pairs.csv").iloc[0]  # liggghts - reference
-    paired = pd.read_csv(ROOT / "docs/compare-paired/theta_a_pairs.csv").iloc[0]
-    assert (own.engine_a, own.engine_b) == (paired.engine_a, paired.engine_b) == (
-        "liggghts", "reference")
+    layers = pd.read_csv(ROOT / "docs/point-load-engines-paired/mean_test.csv")
+    assert layers.packing_term.all()
+    half = float(((layers.offset_hi - layers.offset_lo) / 2).max())
     return ([line for line in (ROOT / "docs/agreement.md").read_text().splitlines()]
             + [f"likelihood-ratio p {g.lr_p.iloc[0]:.2g}",
                f"detects a {g.detectable_shift_deg.iloc[0]:.2f} deg shift at 80 %",
                f"{own.pairs} packings, each engine pouring its own beds",
-               f"LIGGGHTS pours each of {paired.pairs} packings for all three",
-               f"[{paired.diff_lo:.3g}, {paired.diff_hi:.3g}] deg from {paired.pairs} packings "
-               f"against [{own.diff_lo:.3g}, {own.diff_hi:.3g}] from {own.pairs}"])
+               f"with a term per packing, within +-{half:.1f} P* (p {layers.f_p.iloc[0]:.2g})"])
 
 
 def _drag() -> list[str]:

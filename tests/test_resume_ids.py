@@ -22,7 +22,8 @@ from granbench.study.tasks import point_task, scene_tasks, theta_of, tilt_task
 
 ROOT = Path(__file__).resolve().parent.parent
 COMPLETE = ["drag", "drag-slow", "drag-engines", "drag-long", "fig3a-travel",
-            "sinkage-stiffness", "compare", "compare-paired", "point-load-engines"]
+            "sinkage-stiffness", "compare", "compare-paired", "point-load-engines",
+            "point-load-engines-paired"]
 PARTIAL = ["point-load", "slider-friction"]
 ADAPTIVE = ["paper-fig3a", "fig3a-long"]
 

@@ -223,8 +223,9 @@ def compare_tables(store: Store, kind: str | None = None, n_sim: int = 200) -> C
                                                                           pd.DataFrame())
     mean_test = pd.DataFrame()
     if value != "phi":
-        mean_test = mean_agreement.mean_grid_test(_decided(runs[runs.status == "ok"]), keys,
-                                                  value, baseline="reference")
+        ok = _decided(runs[runs.status == "ok"])
+        mean_test = mean_agreement.mean_grid_test(ok, keys, value, baseline="reference",
+                                                  paired=mean_agreement.paired_beds(ok))
     every = pd.concat([runs.assign(kind=kind), tilts.assign(kind=tilt_kind(kind))]
                       if len(tilts) else [runs.assign(kind=kind)], ignore_index=True)
     timing = []
