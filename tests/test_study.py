@@ -115,11 +115,21 @@ def test_resume_after_kill_and_lock(tmp_path):
                 json.loads(rec.read_text())  # every record is whole
     before = {p.name: p.stat().st_mtime_ns for p in (out / "records").glob("*.json")}
     assert before, "the kills came too late: nothing had finished"
-    # a second run while one holds the lock is refused
-    with Store(out).lock():
-        p = run_cli(["run", str(study), "--out", str(out)], tmp_path)
-        _, err = p.communicate(timeout=60)
-        assert p.returncode == 2 and "locked" in err
+    # a second run while one holds the lock is refused. The killed study's last engine start
+    # may hold the lock a moment longer: a child between fork and exec has every descriptor
+    # until its death signal lands (seen once under CI load); a lock kept for good still fails
+    deadline = time.time() + 10.0
+    while True:
+        try:
+            with Store(out).lock():
+                p = run_cli(["run", str(study), "--out", str(out)], tmp_path)
+                _, err = p.communicate(timeout=60)
+                assert p.returncode == 2 and "locked" in err
+            break
+        except InputError:
+            if time.time() > deadline:
+                raise
+            time.sleep(0.2)
     # resumed on 2 MPI ranks per run, one worker (2 cores / 2): the runs left are run so
     p = run_cli(["run", str(study), "--out", str(out), "--nprocs", "2"], tmp_path)
     stdout, err = p.communicate(timeout=300)
