@@ -70,6 +70,15 @@ def test_a_maker_that_lost_the_race_takes_the_published_bed(tmp_path, monkeypatc
     assert got.summary == {"n": 2, "reused": False}
 
 
+def _fake_make(asked: list[str], case: str):
+    """A stage's make that records which engine was asked to pour and returns a tiny state."""
+    def make(eng, params, outdir, timeout_s, nprocs):
+        asked.append(eng.name)
+        run = RunResult(eng.name, "v", case, RunStatus.OK, "made", str(outdir))
+        return SceneResult(case, run, {}, {"bed": pd.DataFrame({"z": [1.0]})})
+    return make
+
+
 def test_the_bed_engine_pours_and_keys_the_bed(tmp_path, monkeypatch):
     """prepare_bed on YADE with bed_engine = reference: the reference pours (its engine makes
     the bed, the cache key is the reference's), and a second engine's run reuses that file."""
@@ -77,14 +86,8 @@ def test_the_bed_engine_pours_and_keys_the_bed(tmp_path, monkeypatch):
 
     monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))
     asked: list[str] = []
-
-    def make(eng, params, outdir, timeout_s, nprocs):
-        asked.append(eng.name)
-        run = RunResult(eng.name, "v", "bed", RunStatus.OK, "made", str(outdir))
-        return SceneResult("bed", run, {}, {"bed": pd.DataFrame({"z": [1.0]})})
-
     monkeypatch.setattr(bed_mod, "STAGE", dataclasses.replace(
-        bed_mod.STAGE, make=make, measure=lambda _p, b: {"n": len(b)}))
+        bed_mod.STAGE, make=_fake_make(asked, "bed"), measure=lambda _p, b: {"n": len(b)}))
     p = TiltParams(seed=2, bed_engine="reference")
     first = bed_mod.prepare_bed(yade.ENGINE, p, tmp_path / "a", 10.0)
     again = bed_mod.prepare_bed(liggghts.ENGINE, p, tmp_path / "b", 10.0)
@@ -103,13 +106,8 @@ def test_the_bed_engine_pours_the_2d_layer(tmp_path, monkeypatch):
 
     monkeypatch.setenv("GRANBENCH_CACHE", str(tmp_path / "cache"))
     asked: list[str] = []
-
-    def make(eng, params, outdir, timeout_s, nprocs):
-        asked.append(eng.name)
-        run = RunResult(eng.name, "v", "point_bed", RunStatus.OK, "made", str(outdir))
-        return SceneResult("point_bed", run, {}, {"bed": pd.DataFrame({"y": [1.0]})})
-
-    monkeypatch.setattr(point_load, "STAGE", dataclasses.replace(point_load.STAGE, make=make))
+    monkeypatch.setattr(point_load, "STAGE", dataclasses.replace(
+        point_load.STAGE, make=_fake_make(asked, "point_bed")))
     p = catalog.params_for("point-load", {"seed": 1, "bed_engine": "reference"})
     first = point_load.prepare_layer(yade.ENGINE, p, tmp_path / "a", 10.0)
     tilt = catalog.params_for("point-tilt", {"seed": 1, "bed_engine": "reference"})

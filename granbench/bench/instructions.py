@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granbench.bench import bed3d, liggghts_run
+from granbench.bench import bed3d, liggghts_run, report
 
 ROOT = Path(__file__).resolve().parents[2]
 TOTALS_RE = re.compile(r"^totals:\s+(\d+)", re.M)
@@ -175,9 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     res["wall_s"] = time.perf_counter() - w0
     print(f"LIGGGHTS / reference instructions: fused {res['ratio_fused']:.2f}, generic "
           f"{res['ratio_generic']:.2f}; generic / fused {res['fused_over_generic']:.2f}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(res, indent=1))
-    print(f"wrote {args.out}")
+    print(f"wrote {report.write_json(args.out, res)}")
     return 0
 
 

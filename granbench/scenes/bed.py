@@ -17,14 +17,20 @@ from typing import Any
 import pandas as pd
 
 from granbench import contact, contract
-from granbench.engines import ENGINES, get_engine
 from granbench.engines.base import Engine
 from granbench.errors import InputError
 from granbench.params import param
 from granbench.pipeline import run_case
 from granbench.scenes import packing
 from granbench.scenes.grains import GRAVITY, GrainParams
-from granbench.scenes.stage import Scene, SceneResult, Stage, prepare
+from granbench.scenes.stage import (
+    Scene,
+    SceneResult,
+    Stage,
+    bed_engine_param,
+    pouring_engine,
+    prepare,
+)
 
 # the series the bed deck writes while it settles: time [s], kinetic energy [J]
 BED_SERIES = ("time", "ke")
@@ -60,8 +66,7 @@ class BedParams(GrainParams):
     # and a comparison of engines differs by the engine alone (each engine's own pour gave
     # theta_a up to 8.6 deg apart on one packing number). The bed reaches the other engines
     # as the grains table, without contact history, exactly as a cached bed reaches its own.
-    bed_engine: str = param("own", "engine that pours and settles the bed (own = the run's "
-                            "engine)", choices=("own", *ENGINES), omit_default=True)
+    bed_engine: str = bed_engine_param("bed")
 
     @property
     def lx(self) -> float:
@@ -199,8 +204,8 @@ def prepare_bed(engine: Engine, p: BedParams, outdir: Path, timeout_s: float,
     """The prepared bed of p's bed fields (made, or reused from the cache), poured by
     p.bed_engine (own: `engine`). `nprocs`: processes (LIGGGHTS MPI ranks) or threads
     (YADE) per engine run."""
-    pour = engine if p.bed_engine in ("own", engine.name) else get_engine(p.bed_engine)
-    return prepare(STAGE, pour, bed_only(p), outdir, timeout_s, nprocs)
+    return prepare(STAGE, pouring_engine(engine, p.bed_engine), bed_only(p), outdir,
+                   timeout_s, nprocs)
 
 
 def bed_for(engine: Engine, p: BedParams, outdir: Path, timeout_s: float, nprocs: int,

@@ -66,7 +66,7 @@ from granbench.scenes.slider import (
     sole_count,
     sole_pitch_min,
 )
-from granbench.scenes.stage import Scene, SceneResult
+from granbench.scenes.stage import Scene, SceneResult, poured_by
 
 # the series every engine returns (YADE's is converted from its one-particle table)
 SERIES = ("time", "x", "y", "z", "vx", "vy", "vz", "fx_drive", "fz_contact")
@@ -292,8 +292,7 @@ def run_drag(engine: Engine, p: DragParams, outdir: Path, timeout_s: float = 360
     series = drag_series(tables)
     summary = drag_outcome(series, p, surface)
     summary["bed_reused"] = prepared.summary["reused"]
-    summary["bed_engine"] = prepared.run.engine  # who poured it (paired beds: not the run's)
-    summary["bed_engine_version"] = prepared.run.engine_version
+    summary |= poured_by(prepared)
     return SceneResult("drag", run, summary, {"series": series})
 
 

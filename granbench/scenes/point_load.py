@@ -44,7 +44,6 @@ import numpy as np
 import pandas as pd
 
 from granbench import contract
-from granbench.engines import ENGINES, get_engine
 from granbench.engines.base import Engine
 from granbench.errors import InputError
 from granbench.params import param
@@ -52,7 +51,15 @@ from granbench.pipeline import run_case
 from granbench.scenes import packing
 from granbench.scenes.crossing import first_crossing
 from granbench.scenes.grains import GRAVITY, GrainParams
-from granbench.scenes.stage import Scene, SceneResult, Stage, prepare
+from granbench.scenes.stage import (
+    Scene,
+    SceneResult,
+    Stage,
+    bed_engine_param,
+    poured_by,
+    pouring_engine,
+    prepare,
+)
 
 SERIES = ("time", "load", "slope_deg", "ke")
 
@@ -97,8 +104,7 @@ class LayerParams(GrainParams):
                             "point-tilt's theta_a; a load run whose layer moved this much "
                             "before the load is bed_failed", unit="deg", lo=1e-5, hi=20.0)
     # paired layers, as the 3D beds' bed_engine (scenes.bed): one engine pours packing k
-    bed_engine: str = param("own", "engine that pours and settles the layer (own = the run's "
-                            "engine)", choices=("own", *ENGINES), omit_default=True)
+    bed_engine: str = bed_engine_param("layer")
 
     @property
     def lx(self) -> float:
@@ -310,8 +316,7 @@ def prepare_layer(engine: Engine, p: LayerParams, outdir: Path, timeout_s: float
                   nprocs: int = 1) -> SceneResult:
     """Pour and settle the 2D layer (or reuse it from the cache), poured by p.bed_engine
     (own: `engine`)."""
-    pour = engine if p.bed_engine in ("own", engine.name) else get_engine(p.bed_engine)
-    return prepare(STAGE, pour, p, outdir, timeout_s, nprocs)
+    return prepare(STAGE, pouring_engine(engine, p.bed_engine), p, outdir, timeout_s, nprocs)
 
 
 def layer_grains(p: LayerParams, bed: pd.DataFrame, n_loaded: int
@@ -375,8 +380,7 @@ def run_point_load(engine: Engine, p: PointLoadParams, outdir: Path,
                "theta_deg": p.theta_deg, "delta_theta_deg": p.delta_theta_deg,
                "n_disks": len(bed), "n_surface": len(surface), "load_ids": load_ids,
                "destabilized": bool(np.isfinite(f_c)), "bed_reused": prepared.summary["reused"],
-               "bed_engine": prepared.run.engine,
-               "bed_engine_version": prepared.run.engine_version,
+               **poured_by(prepared),
                # the approach and the rest at theta: their lengths, the KE per disk / m g d at
                # load start (relaxed if below relax_ke_ratio) and how far the slope moved
                # during both

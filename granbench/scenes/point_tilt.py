@@ -46,7 +46,7 @@ from granbench.scenes.point_load import (
     slope_change,
     stage_context,
 )
-from granbench.scenes.stage import Scene, SceneResult
+from granbench.scenes.stage import Scene, SceneResult, poured_by
 
 N_MARKED = 6  # point-load's default n_loaded: the same disks are left out of the slope fit
 
@@ -113,8 +113,7 @@ def run_point_tilt(engine: Engine, p: PointTiltParams, outdir: Path,
         "rest_slope_change_deg": moved,
         "outcome": ("bed_failed" if abs(moved) > p.criterion_deg else
                     "avalanche" if math.isfinite(theta_a) else "no_avalanche"),
-        "bed_reused": prepared.summary["reused"], "bed_engine": prepared.run.engine,
-        "bed_engine_version": prepared.run.engine_version}
+        "bed_reused": prepared.summary["reused"], **poured_by(prepared)}
     series = series.assign(theta_deg=p.theta_start_deg
                            + p.rate_deg_s * series.time.clip(lower=0.0))
     return SceneResult("point-tilt", run, summary, {"series": series, "bed": bed})

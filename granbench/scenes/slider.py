@@ -52,7 +52,7 @@ from granbench.pipeline import run_case
 from granbench.scenes.bed import BedParams, bed_for, initial_grains
 from granbench.scenes.grains import GRAVITY
 from granbench.scenes.rest import rest_keys
-from granbench.scenes.stage import Scene, SceneResult
+from granbench.scenes.stage import Scene, SceneResult, poured_by
 
 
 class PlateSize:
@@ -333,8 +333,7 @@ def run_slider(engine: Engine, p: SliderParams, outdir: Path, timeout_s: float =
         return SceneResult("slider", run)
     summary = slider_outcome(tables["series"], p, surface)
     summary["bed_reused"] = prepared.summary["reused"]
-    summary["bed_engine"] = prepared.run.engine  # who poured it (paired beds: not the run's)
-    summary["bed_engine_version"] = prepared.run.engine_version
+    summary |= poured_by(prepared)
     return SceneResult("slider", run, summary, {"series": tables["series"]})
 
 

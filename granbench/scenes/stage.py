@@ -21,7 +21,9 @@ from typing import Any
 
 import pandas as pd
 
+from granbench.engines import ENGINES, get_engine
 from granbench.engines.base import Engine
+from granbench.params import param
 from granbench.runner import RunResult, RunStatus
 
 
@@ -71,6 +73,25 @@ def _made_once(path: Path) -> Iterator[None]:
             yield
         finally:
             fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def bed_engine_param(what: str) -> Any:
+    """The `bed_engine` field of a scene with a prepared state (paired beds: one engine pours
+    packing k and every engine starts from it). Left out of run ids at its default."""
+    return param("own", f"engine that pours and settles the {what} (own = the run's engine)",
+                 choices=("own", *ENGINES), omit_default=True)
+
+
+def pouring_engine(engine: Engine, bed_engine: str) -> Engine:
+    """Who makes a run's prepared state: the run's engine (bed_engine "own" or its name),
+    else the named one."""
+    return engine if bed_engine in ("own", engine.name) else get_engine(bed_engine)
+
+
+def poured_by(prepared: SceneResult) -> dict[str, str]:
+    """A run's summary words for who made its prepared state (paired: not the run's)."""
+    return {"bed_engine": prepared.run.engine,
+            "bed_engine_version": prepared.run.engine_version}
 
 
 # render alone: validated parameters -> (deck context, input tables)

@@ -27,7 +27,7 @@ from granbench.scenes.bed import BedParams, bed_for, initial_grains
 from granbench.scenes.crossing import first_crossing
 from granbench.scenes.grains import GRAVITY
 from granbench.scenes.rest import rest_keys
-from granbench.scenes.stage import Scene, SceneResult
+from granbench.scenes.stage import Scene, SceneResult, poured_by
 
 # the series the tilt deck writes: time [s], gravity angle [deg], KE [J], surface disp [m]
 TILT_SERIES = ("time", "theta_deg", "ke", "surface_disp")
@@ -107,8 +107,7 @@ def run_tilt(engine: Engine, p: TiltParams, outdir: Path, timeout_s: float = 360
         return SceneResult("tilt", run)
     series = tables["series"]
     summary = {"theta_a_deg": avalanche_angle(series, ctx["avalanche_disp"]),
-               "bed_reused": prepared.summary["reused"], "bed_engine": prepared.run.engine,
-               "bed_engine_version": prepared.run.engine_version,
+               "bed_reused": prepared.summary["reused"], **poured_by(prepared),
                "packing_fraction": prepared.summary["packing_fraction"],
                "n_grains": prepared.summary.get("n_grains")}
     return SceneResult("tilt", run, summary, {"series": series})
